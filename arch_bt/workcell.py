@@ -98,11 +98,12 @@ class CameraConfig:
     near: float
     far: float
 
-    def intrinsics(self) -> np.ndarray:
-        """3x3 pinhole matrix K (pixels) matching the OpenGL projection used to render."""
-        fy = self.height / (2.0 * math.tan(math.radians(self.fov_y_deg) / 2.0))
-        fx = fy  # square pixels; PyBullet's aspect = width / height
-        return np.array([[fx, 0, self.width / 2.0], [0, fy, self.height / 2.0], [0, 0, 1.0]])
+    def intrinsics(self, width: int | None = None, height: int | None = None) -> np.ndarray:
+        """3x3 pinhole matrix K (pixels) matching the OpenGL projection used to render
+        (square pixels: PyBullet's aspect is width / height). Optionally for another size."""
+        W, H = width or self.width, height or self.height
+        f = H / (2.0 * math.tan(math.radians(self.fov_y_deg) / 2.0))
+        return np.array([[f, 0, W / 2.0], [0, f, H / 2.0], [0, 0, 1.0]])
 
     def world_from_camera(self) -> np.ndarray:
         """4x4 pose of the camera in the world; camera frame is x right, y down, z forward."""

@@ -1,0 +1,1 @@
+"""Simulator bindings of :class:`arch_bt.backend.Backend`. Import them explicitly."""
