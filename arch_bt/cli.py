@@ -1,0 +1,128 @@
+"""The ``arch`` command line: ``arch <group> <command> [args]``.
+
+Commands are registered explicitly in :data:`COMMANDS` (group -> command -> :class:`Command`);
+adding one (e.g. ``task render``) is one function that adds its arguments, one that runs it, and
+one entry in the table. A :class:`~arch_bt.errors.ConfigError` is printed to stderr and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from arch_bt.errors import ConfigError
+
+EXIT_OK = 0
+EXIT_CONFIG = 2  # also argparse's code for a bad command line
+
+
+@dataclass(frozen=True)
+class Command:
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]  # returns the exit code
+
+
+# --- task ------------------------------------------------------------------------------------
+def _task_file_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", type=Path, help="task file (schema arch-bt/task/1)")
+
+
+def _fmt_xyz(v: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{x:+.4f}" for x in v) + ")"
+
+
+def _task_show(args: argparse.Namespace) -> int:
+    from arch_bt.tasks import load_task
+
+    task = load_task(args.file)
+    print(f"task {task.name}  ({task.file})")
+    if task.description:
+        print(f"  {task.description}")
+    print(f"workcell {task.workcell.name}  ({task.workcell.file})")
+    print()
+    rows = [("part", "kind", "placement", "goal", "world xyz (m)")]
+    for name, p in task.parts.items():
+        if p.fixed:
+            anchor = f" @ workcell.{p.pose_anchor}" if p.pose_anchor else ""
+            rows.append((name, p.cad.kind, "fixed" + anchor, "-",
+                         _fmt_xyz(task.fixed_pose(name).position)))
+        else:
+            assert p.goal is not None
+            depth = f"{p.goal.depth:.4f}" + (" (full)" if p.goal.full_depth else "")
+            goal = f"{p.goal.receptacle}.{p.goal.site} depth {depth}"
+            if p.goal.yaw_deg:
+                goal += f" yaw {p.goal.yaw_deg:g}"
+            rows.append((name, p.cad.kind, "spawn " + "/".join(p.orientations), goal,
+                         _fmt_xyz(task.goal_pose(name).position)))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        print("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+    print()
+    fixed = task.fixed_parts
+    print("dependency levels" + (f" (fixed, in place from the start: {', '.join(fixed)})"
+                                 if fixed else "") + ":")
+    for i, level in enumerate(task.levels):
+        print(f"  {i}: {', '.join(level)}")
+    extra = [(a, b) for a, b in task.edges]
+    if extra:
+        print("edges (prerequisite -> dependent):")
+        for a, b in extra:
+            print(f"  {a} -> {b}")
+    print()
+    print("shortest paths (primitives per part, by spawn orientation):")
+    for o, prims in task.shortest_paths.items():
+        print(f"  {o}: {' '.join(prims)}  ({len(prims)})")
+    return EXIT_OK
+
+
+def _task_validate(args: argparse.Namespace) -> int:
+    from arch_bt.tasks import load_task
+
+    task = load_task(args.file)
+    print(f"{args.file}: ok (task {task.name!r}, {len(task.parts)} parts, "
+          f"{len(task.levels)} levels)")
+    return EXIT_OK
+
+
+TASK_COMMANDS: dict[str, Command] = {
+    "show": Command("print parts, goals, dependency levels and shortest paths",
+                    _task_file_arg, _task_show),
+    "validate": Command("check a task file; exit 0 if valid, 2 with every problem if not",
+                        _task_file_arg, _task_validate),
+    # "render": Command(...),  -- added by the rendering work
+}
+
+#: group -> (help, commands)
+COMMANDS: dict[str, tuple[str, dict[str, Command]]] = {
+    "task": ("task files", TASK_COMMANDS),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="arch", description="ARCH-BT command line")
+    groups = parser.add_subparsers(dest="group", metavar="GROUP", required=True)
+    for gname, (ghelp, commands) in COMMANDS.items():
+        gp = groups.add_parser(gname, help=ghelp, description=ghelp)
+        sub = gp.add_subparsers(dest="command", metavar="COMMAND", required=True)
+        for cname, cmd in commands.items():
+            cp = sub.add_parser(cname, help=cmd.help, description=cmd.help)
+            cmd.add_arguments(cp)
+            cp.set_defaults(_run=cmd.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args._run(args)
+    except ConfigError as e:
+        print(str(e), file=sys.stderr)
+        return EXIT_CONFIG
+
+
+if __name__ == "__main__":
+    sys.exit(main())
