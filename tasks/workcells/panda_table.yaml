@@ -37,8 +37,8 @@ table:
   friction: 0.6
 
 grasp_region:                       # axis-aligned rectangle on the table top
-  center_xy: [0.50, -0.30]
-  size_xy: [0.30, 0.22]
+  center_xy: [0.48, -0.28]
+  size_xy: [0.30, 0.24]
 
 receptacle: {xyz: [0.55, 0.16, 0.0], rpy_deg: [0, 0, 0]}   # where the task's fixed base goes
 fixture: {xyz: [0.30, 0.36, 0.0], rpy_deg: [0, 0, 90]}
