@@ -354,6 +354,26 @@ class PyBulletBackend:
         states = p.getJointStates(self.robot_uid, self._fingers, physicsClientId=self._cid)
         return float(states[0][0] + states[1][0])
 
+    def spawn_in_hand(self, name: str, tcp_from_part: Pose, force: float | None = None,
+                      close_s: float = 0.4) -> float:
+        """Episode set-up: start with ``name`` held by friction at ``tcp_from_part``.
+
+        Gravity is switched off while the fingers close on the part (so it does not fall during
+        set-up), then restored; from then on the part is held by friction alone. Returns the
+        finger width on the part. Never use this during an evaluation: it places a body."""
+        g = self.workcell.gripper
+        force = g.grasp_force if force is None else force
+        p.setGravity(0, 0, 0, physicsClientId=self._cid)
+        try:
+            self.gripper_command(g.max_width, force)
+            self.reset_body_pose(name, self.ee_pose() @ tcp_from_part)
+            self.gripper_command(0.0, force)
+            self.step(max(1, int(round(close_s / self.control_dt))))
+        finally:
+            p.setGravity(0, 0, self.workcell.physics.gravity, physicsClientId=self._cid)
+        self.step(int(round(0.1 / self.control_dt)))
+        return self.gripper_width()
+
     # ------------------------------------------------------------------ world
     def body_names(self) -> list[str]:
         return list(self._bodies)

@@ -1,0 +1,1 @@
+"""Pose estimation from RGB-D images with known CAD models (see the perception issue)."""
