@@ -67,10 +67,9 @@ def _task_show(args: argparse.Namespace) -> int:
                                  if fixed else "") + ":")
     for i, level in enumerate(task.levels):
         print(f"  {i}: {', '.join(level)}")
-    extra = [(a, b) for a, b in task.edges]
-    if extra:
+    if task.edges:
         print("edges (prerequisite -> dependent):")
-        for a, b in extra:
+        for a, b in task.edges:
             print(f"  {a} -> {b}")
     print()
     print("shortest paths (primitives per part, by spawn orientation):")

@@ -38,7 +38,7 @@ from arch_bt.workcell import WorkcellConfig, load_workcell, read_pose
 from arch_bt.yamlio import Issues, PathT, Section, YamlDoc, load_yaml
 
 if TYPE_CHECKING:
-    from arch_bt.cad.geometry import PartGeometry
+    from arch_bt.cad.part import PartGeometry
 
 log = logging.getLogger(__name__)
 

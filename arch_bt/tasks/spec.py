@@ -22,7 +22,7 @@ from arch_bt.geometry import Pose
 from arch_bt.workcell import WorkcellConfig
 
 if TYPE_CHECKING:  # the CAD package is pure numpy, but the spec only needs its type
-    from arch_bt.cad.geometry import PartGeometry
+    from arch_bt.cad.part import PartGeometry
 
 SCHEMA = "arch-bt/task/1"
 ORIENTATIONS = ("upright", "side")
