@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from arch_bt.cad.polygon import convex_hull, convex_overlap
 from arch_bt.errors import ArchError
 from arch_bt.geometry import Pose, quat_multiply, rpy_to_quat
 from arch_bt.workcell import Region
@@ -54,41 +55,9 @@ def resting_pose(vertices: np.ndarray, orientation: str, xy, yaw: float,
     return Pose((float(xy[0]), float(xy[1]), drop_height - zmin), tuple(q.tolist()))
 
 
-def _hull2d(pts: np.ndarray) -> np.ndarray:
-    """Convex hull (CCW) of 2-D points, monotone chain."""
-    pts = np.unique(np.round(pts, 9), axis=0)
-    if len(pts) < 3:
-        return pts
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
-
-    def half(points):
-        h: list[np.ndarray] = []
-        for q in points:
-            while len(h) >= 2 and np.cross(h[-1] - h[-2], q - h[-2]) <= 0:
-                h.pop()
-            h.append(q)
-        return h
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
-
-
 def footprint(vertices: np.ndarray, pose: Pose) -> np.ndarray:
     """(K, 2) convex footprint of the part on the table at ``pose``."""
-    return _hull2d(pose.transform_points(vertices)[:, :2])
-
-
-def _separated(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
-    """Separating-axis test for two convex polygons, requiring at least ``gap`` between them."""
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True) + 1e-15
-        for n in normals:
-            pa, pb = a @ n, b @ n
-            if pa.max() + gap <= pb.min() or pb.max() + gap <= pa.min():
-                return True
-    return False
+    return convex_hull(pose.transform_points(vertices)[:, :2])
 
 
 def sample_placements(items: list[SpawnItem], region: Region, rng: np.random.Generator,
@@ -120,7 +89,7 @@ def _try_place(items, region, rng, gap, tries) -> list[Placement] | None:
                 continue
             xy = rng.uniform(flo, fhi)
             fp = fp0 + xy
-            if all(_separated(fp, other, gap) for other in placed):
+            if not any(convex_overlap(fp, other, tol=-gap) for other in placed):
                 break
         else:
             return None

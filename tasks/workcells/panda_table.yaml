@@ -16,7 +16,7 @@ robot:
   velocity_limits: [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]
   acceleration_limits: [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
   torque_limits: [87, 87, 87, 87, 12, 12, 12]
-  home: [0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785]
+  home: [0.0, -1.0, 0.0, -2.6, 0.0, 1.6, 0.785]   # tucked: keeps the arm out of the camera view
   reach: 0.855                      # max distance from the shoulder (base + 0.333 m up)
   shoulder_height: 0.333
 
@@ -46,9 +46,9 @@ fixture: {xyz: [0.30, 0.36, 0.0], rpy_deg: [0, 0, 90]}
 camera:
   width: 512
   height: 512
-  fov_y_deg: 55.0
-  eye: [0.48, 0.0, 1.05]
-  target: [0.48, 0.0, 0.0]
+  fov_y_deg: 50.0
+  eye: [0.52, -0.03, 1.0]
+  target: [0.52, -0.03, 0.0]
   up: [1.0, 0.0, 0.0]
   near: 0.05
   far: 2.0
