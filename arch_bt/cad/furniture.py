@@ -1,0 +1,231 @@
+"""Beam and Stool assembly parts (our own design, sized for a Franka Panda gripper, 80 mm max).
+
+A task assembles base <- legs <- feet: each leg goes into a blind socket of the base, each foot
+slides onto a leg's top. Sockets are the leg's section offset by `clearance_mm` per side, so the
+fit is set by one number.
+
+Frames: fixed bases have z = 0 at their bottom (like the FMB board), origin at the bbox centre in
+x/y. Legs and feet have their origin at the centre of the part, +z up in the goal pose.
+Blind sockets are built as two closed layers: a slab with the through-hole plus a solid slab.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from arch_bt.cad.decompose import decompose_polygon, decompose_region
+from arch_bt.cad.mesh import TriMesh, convex_prism_vertices, extrude_region
+from arch_bt.cad.polygon import Polygon, area, circle, extent, miter_offset, rectangle
+from arch_bt.cad.part import PartGeometry
+from arch_bt.errors import GeometryError
+from arch_bt.geometry import Pose
+
+MM = 1e-3
+PANDA_MAX_OPENING_MM = 80.0
+
+
+def _positive(**kw: float) -> None:
+    for k, v in kw.items():
+        if not v > 0:
+            raise GeometryError(f"{k} must be positive, got {v}")
+
+
+def _layers(
+    outer: Polygon, holes: list[Polygon], z_lo: float, z_hi: float, z_split: float, holes_above: bool
+) -> tuple[list[TriMesh], list[np.ndarray], float]:
+    """Two stacked closed slabs: one with `holes` (through), one solid; output in metres."""
+    if not z_lo < z_split < z_hi:
+        raise GeometryError("socket depth must be smaller than the part height")
+    holed = (z_split, z_hi) if holes_above else (z_lo, z_split)
+    solid = (z_lo, z_split) if holes_above else (z_split, z_hi)
+    p_holed = decompose_region(outer, holes)
+    p_solid = decompose_polygon(outer)
+    meshes = [
+        extrude_region(outer, holes, *holed, pieces=p_holed),
+        extrude_region(outer, (), *solid, pieces=p_solid),
+    ]
+    pieces = [convex_prism_vertices(p, *holed) for p in p_holed]
+    pieces += [convex_prism_vertices(p, *solid) for p in p_solid]
+    vol = (area(outer) - sum(area(h) for h in holes)) * (holed[1] - holed[0])
+    vol += area(outer) * (solid[1] - solid[0])
+    return (
+        [TriMesh(m.vertices * MM, m.faces) for m in meshes],
+        [p * MM for p in pieces],
+        vol * MM**3,
+    )
+
+
+def _base(
+    name: str,
+    outer: Polygon,
+    leg_section: Polygon,
+    centres: list[tuple[float, float]],
+    height_mm: float,
+    depth_mm: float,
+    clearance_mm: float,
+    z_symmetry_order: int,
+) -> PartGeometry:
+    if clearance_mm < 0:
+        raise GeometryError(f"clearance_mm must be >= 0, got {clearance_mm}")
+    hole = miter_offset(leg_section, clearance_mm)
+    holes = [hole + np.array(c) for c in centres]
+    solids, collision, vol = _layers(outer, holes, 0.0, height_mm, height_mm - depth_mm, True)
+    sites = {
+        f"socket_{i}": Pose((x * MM, y * MM, height_mm * MM)) for i, (x, y) in enumerate(centres, 1)
+    }
+    return PartGeometry(
+        name=name,
+        solids=tuple(solids),
+        collision=tuple(collision),
+        analytic_volume=vol,
+        sites=sites,
+        z_symmetry_order=z_symmetry_order,
+    )
+
+
+def _leg(name: str, section: Polygon, length_mm: float, z_sym: int) -> PartGeometry:
+    _positive(length_mm=length_mm)
+    w = extent(section)[0]
+    if w > PANDA_MAX_OPENING_MM:
+        raise GeometryError(f"{name}: {w} mm does not fit the gripper ({PANDA_MAX_OPENING_MM} mm)")
+    h = length_mm / 2
+    mesh = extrude_region(section, (), -h, h, pieces=[section])
+    return PartGeometry(
+        name=name,
+        solids=(TriMesh(mesh.vertices * MM, mesh.faces),),
+        collision=(convex_prism_vertices(section, -h, h) * MM,),
+        analytic_volume=area(section) * length_mm * MM**3,
+        sites={
+            "tip": Pose((0.0, 0.0, -h * MM)),
+            "top": Pose((0.0, 0.0, h * MM)),
+            "grasp": Pose((0.0, 0.0, 0.0)),
+        },
+        z_symmetry_order=z_sym,
+        flip_symmetric=True,
+        grasp_width=w * MM,
+    )
+
+
+def _foot(
+    name: str,
+    size_mm: float,
+    height_mm: float,
+    depth_mm: float,
+    leg_section: Polygon,
+    clearance_mm: float,
+) -> PartGeometry:
+    _positive(size_mm=size_mm, height_mm=height_mm, socket_depth_mm=depth_mm)
+    if size_mm > PANDA_MAX_OPENING_MM:
+        raise GeometryError(f"{name}: {size_mm} mm does not fit the gripper")
+    if clearance_mm < 0:
+        raise GeometryError(f"clearance_mm must be >= 0, got {clearance_mm}")
+    outer = rectangle(size_mm, size_mm)
+    hole = miter_offset(leg_section, clearance_mm)
+    h = height_mm / 2
+    solids, collision, vol = _layers(outer, [hole], -h, h, -h + depth_mm, False)
+    opening = Pose((0.0, 0.0, -h * MM))
+    return PartGeometry(
+        name=name,
+        solids=tuple(solids),
+        collision=tuple(collision),
+        analytic_volume=vol,
+        sites={
+            "tip": opening,
+            # z points out of the opening (down), as for every hole site
+            "socket": opening @ Pose.from_xyz_rpy((0, 0, 0), (math.pi, 0, 0)),
+            "grasp": Pose((0.0, 0.0, 0.0)),
+        },
+        z_symmetry_order=4,
+        grasp_width=size_mm * MM,
+    )
+
+
+def _square_leg_section(side_mm: float) -> Polygon:
+    _positive(leg_side_mm=side_mm)
+    return rectangle(side_mm, side_mm)
+
+
+def _round_leg_section(diameter_mm: float, segments: int = 32) -> Polygon:
+    _positive(leg_diameter_mm=diameter_mm)
+    return circle(diameter_mm / 2, segments)
+
+
+def beam_base(
+    length_mm: float = 300.0,
+    width_mm: float = 70.0,
+    height_mm: float = 40.0,
+    socket_depth_mm: float = 30.0,
+    socket_spacing_mm: float = 180.0,
+    leg_side_mm: float = 30.0,
+    clearance_mm: float = 1.0,
+) -> PartGeometry:
+    """Long block with two square blind sockets along x (socket_1 at -x, socket_2 at +x)."""
+    _positive(length_mm=length_mm, width_mm=width_mm, height_mm=height_mm)
+    c = socket_spacing_mm / 2
+    return _base(
+        "beam_base",
+        rectangle(length_mm, width_mm),
+        _square_leg_section(leg_side_mm),
+        [(-c, 0.0), (c, 0.0)],
+        height_mm,
+        socket_depth_mm,
+        clearance_mm,
+        2,
+    )
+
+
+def beam_leg(side_mm: float = 30.0, length_mm: float = 120.0) -> PartGeometry:
+    return _leg("beam_leg", _square_leg_section(side_mm), length_mm, 4)
+
+
+def beam_foot(
+    size_mm: float = 50.0,
+    height_mm: float = 35.0,
+    socket_depth_mm: float = 25.0,
+    leg_side_mm: float = 30.0,
+    clearance_mm: float = 1.0,
+) -> PartGeometry:
+    return _foot(
+        "beam_foot", size_mm, height_mm, socket_depth_mm, _square_leg_section(leg_side_mm), clearance_mm
+    )
+
+
+def stool_base(
+    size_mm: float = 220.0,
+    height_mm: float = 40.0,
+    socket_depth_mm: float = 30.0,
+    socket_inset_mm: float = 40.0,
+    leg_diameter_mm: float = 30.0,
+    clearance_mm: float = 1.0,
+) -> PartGeometry:
+    """Square seat with 4 round blind sockets; socket_1..4 at (+,+), (-,+), (-,-), (+,-)."""
+    _positive(size_mm=size_mm, height_mm=height_mm, socket_inset_mm=socket_inset_mm)
+    c = size_mm / 2 - socket_inset_mm
+    return _base(
+        "stool_base",
+        rectangle(size_mm, size_mm),
+        _round_leg_section(leg_diameter_mm),
+        [(c, c), (-c, c), (-c, -c), (c, -c)],
+        height_mm,
+        socket_depth_mm,
+        clearance_mm,
+        4,
+    )
+
+
+def stool_leg(diameter_mm: float = 30.0, length_mm: float = 120.0) -> PartGeometry:
+    return _leg("stool_leg", _round_leg_section(diameter_mm), length_mm, 0)
+
+
+def stool_foot(
+    size_mm: float = 50.0,
+    height_mm: float = 35.0,
+    socket_depth_mm: float = 25.0,
+    leg_diameter_mm: float = 30.0,
+    clearance_mm: float = 1.0,
+) -> PartGeometry:
+    return _foot(
+        "stool_foot", size_mm, height_mm, socket_depth_mm, _round_leg_section(leg_diameter_mm), clearance_mm
+    )
