@@ -183,6 +183,12 @@ def extrude_region(
     for pi, piece in enumerate(pieces):
         k = n_rings + pi
         ring = ring_ids(piece, inverse[offsets[k] : offsets[k + 1]])
+        if len(ring) == len(piece) and _strictly_convex(piece):
+            # nothing inserted on its edges: a fan from a corner is conforming and smaller
+            for i in range(1, len(ring) - 1):
+                faces.append((npts + ring[0], npts + ring[i], npts + ring[i + 1]))
+                faces.append((ring[0], ring[i + 1], ring[i]))
+            continue
         c_bot = 2 * npts + 2 * len(centres)
         c_top = c_bot + 1
         centres.append(piece.mean(axis=0))
@@ -196,7 +202,7 @@ def extrude_region(
             u, v = ring[i], ring[(i + 1) % len(ring)]
             faces.append((u, v, npts + v))
             faces.append((u, npts + v, npts + u))
-    cen = np.array(centres)
+    cen = np.array(centres).reshape(-1, 2)
     verts = np.concatenate(
         [
             np.column_stack([pts, np.full(npts, z0)]),
@@ -205,6 +211,13 @@ def extrude_region(
         ]
     )
     return TriMesh(verts, np.array(faces, dtype=np.int64))
+
+
+def _strictly_convex(poly: np.ndarray) -> bool:
+    e = np.roll(poly, -1, axis=0) - poly
+    en = np.roll(e, -1, axis=0)
+    cross = e[:, 0] * en[:, 1] - e[:, 1] * en[:, 0]
+    return bool(np.all(cross > 1e-12 * float(np.ptp(poly, axis=0).max()) ** 2))
 
 
 def merge_meshes(meshes: Sequence[TriMesh]) -> TriMesh:
