@@ -44,7 +44,7 @@ def _task_show(args: argparse.Namespace) -> int:
         print(f"  {task.description}")
     print(f"workcell {task.workcell.name}  ({task.workcell.file})")
     print()
-    rows = [("part", "kind", "placement", "goal", "world xyz (m)")]
+    rows = [("part", "kind", "placement", "goal", "part frame in world, xyz (m)")]
     for name, p in task.parts.items():
         if p.fixed:
             anchor = f" @ workcell.{p.pose_anchor}" if p.pose_anchor else ""
@@ -52,8 +52,7 @@ def _task_show(args: argparse.Namespace) -> int:
                          _fmt_xyz(task.fixed_pose(name).position)))
         else:
             assert p.goal is not None
-            depth = f"{p.goal.depth:.4f}" + (" (full)" if p.goal.full_depth else "")
-            goal = f"{p.goal.receptacle}.{p.goal.site} depth {depth}"
+            goal = f"{p.goal.receptacle}.{p.goal.site} depth {p.goal.depth:.4f}"
             if p.goal.yaw_deg:
                 goal += f" yaw {p.goal.yaw_deg:g}"
             rows.append((name, p.cad.kind, "spawn " + "/".join(p.orientations), goal,
@@ -87,12 +86,32 @@ def _task_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _task_render_args(p: argparse.ArgumentParser) -> None:
+    _task_file_arg(p)
+    p.add_argument("--out", type=Path, required=True, help="PNG file to write")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial part poses")
+    p.add_argument("--height", type=int, default=480, help="panel height in pixels")
+
+
+def _task_render(args: argparse.Namespace) -> int:
+    from arch_bt.backends.render import render_task  # imports the simulator
+    from arch_bt.tasks import load_task
+
+    task = load_task(args.file)
+    rep = render_task(task, args.out, seed=args.seed, height=args.height)
+    print(f"wrote {rep.path} ({rep.size[0]}x{rep.size[1]}): initial poses | goal poses | "
+          f"RGB-D camera view; workcell built in {rep.build_seconds:.2f} s, "
+          f"rendered in {rep.render_seconds:.2f} s")
+    return EXIT_OK
+
+
 TASK_COMMANDS: dict[str, Command] = {
     "show": Command("print parts, goals, dependency levels and shortest paths",
                     _task_file_arg, _task_show),
     "validate": Command("check a task file; exit 0 if valid, 2 with every problem if not",
                         _task_file_arg, _task_validate),
-    # "render": Command(...),  -- added by the rendering work
+    "render": Command("render the workcell headless: parts at initial and at goal poses",
+                      _task_render_args, _task_render),
 }
 
 #: group -> (help, commands)

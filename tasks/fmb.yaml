@@ -3,10 +3,12 @@
 # their own hole. Pegs spawn upright or lying on their side; a side spawn is re-grasped through
 # the re-orientation fixture. No peg depends on another.
 #
-# Depth: the holes go straight through the 50 mm board, which stands on the table. `depth: full`
-# takes the hole site's own depth from the CAD (the board thickness), so a goal is a peg pushed
-# home with its insertion end on the table top, i.e. exactly the state a seated peg rests in (the
-# table is a hard stop, there is no overshoot). The depth tolerance below absorbs contact margins.
+# Depth: the holes go straight through the board (fmb_board thickness_mm = 50, arch_bt/cad/fmb.py)
+# and hole sites are on its top face, the board standing on the table. depth = 0.050 = the full
+# thickness puts a peg's insertion end on the table top: exactly where a peg pushed home comes to
+# rest (the table is a hard stop; the stepped pegs' shoulders then reach the board top), so a
+# seated peg meets the goal and nothing has to stop short in mid-air. The 3 mm depth tolerance
+# absorbs contact margins. tests/test_task_shipped.py checks this against the board's geometry.
 schema: arch-bt/task/1
 name: fmb
 description: "FMB: nine pegs into the Small board, each upright or from its side via the fixture"
@@ -29,39 +31,39 @@ parts:
   hexagon:
     cad: {kind: fmb_peg, shape: hexagon}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_hexagon, depth: full}
+    goal: {receptacle: board, site: hole_hexagon, depth: 0.050}
   star:
     cad: {kind: fmb_peg, shape: star}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_star, depth: full}
+    goal: {receptacle: board, site: hole_star, depth: 0.050}
   squarecircle:
     cad: {kind: fmb_peg, shape: squarecircle}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_squarecircle, depth: full}
+    goal: {receptacle: board, site: hole_squarecircle, depth: 0.050}
   3prong:
     cad: {kind: fmb_peg, shape: 3prong}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_3prong, depth: full}
+    goal: {receptacle: board, site: hole_3prong, depth: 0.050}
   circle:
     cad: {kind: fmb_peg, shape: circle}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_circle, depth: full}
+    goal: {receptacle: board, site: hole_circle, depth: 0.050}
   oval:
     cad: {kind: fmb_peg, shape: oval}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_oval, depth: full}
+    goal: {receptacle: board, site: hole_oval, depth: 0.050}
   arch:
     cad: {kind: fmb_peg, shape: arch}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_arch, depth: full}
+    goal: {receptacle: board, site: hole_arch, depth: 0.050}
   doublesquare:
     cad: {kind: fmb_peg, shape: doublesquare}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_doublesquare, depth: full}
+    goal: {receptacle: board, site: hole_doublesquare, depth: 0.050}
   rectangle:
     cad: {kind: fmb_peg, shape: rectangle}
     spawn: {orientations: [upright, side]}
-    goal: {receptacle: board, site: hole_rectangle, depth: full}
+    goal: {receptacle: board, site: hole_rectangle, depth: 0.050}
 
 shortest_path:                  # primitives per peg, by spawn orientation (for SPL)
   upright: [GRASP, INSERT]

@@ -1,10 +1,12 @@
 # Stool assembly (ARCH, CoRL 2025): the stool base fixed at the workcell's receptacle pose, four
 # legs into its sockets, then a foot onto each leg.
 #
-# Depths are `depth: full`: each goal takes its site's own depth from the CAD
-# (arch_bt/cad/furniture.py: the base's leg sockets and the feet's blind sockets), so the task
-# file cannot drift from the geometry. A leg is in the base's socket_<i>; a foot goes onto its
-# leg's `top` site, so its goal pose is chained through the leg's goal.
+# Depths come from the CAD (arch_bt/cad/furniture.py, defaults in arch_bt/cad/registry.py):
+# a leg goes `socket_depth_mm` = 30 mm into the base's blind socket_<i>; a foot's `tip` is its
+# socket opening, so it goes onto the leg's `top` by the foot's own `socket_depth_mm` = 25 mm
+# (the leg end then touches the socket bottom). The CAD does not expose a site's depth, so the
+# numbers are written here; tests/test_task_shipped.py fails if they drift from the CAD. A foot's
+# goal pose is chained through its leg's goal.
 schema: arch-bt/task/1
 name: stool
 description: "9-part Stool: four legs into the base, then a foot onto each leg"
@@ -23,35 +25,35 @@ parts:
   leg_1:
     cad: {kind: stool_leg}
     spawn: {orientations: [upright]}
-    goal: {receptacle: base, site: socket_1, depth: full}
+    goal: {receptacle: base, site: socket_1, depth: 0.030}   # = stool_base socket_depth_mm
   leg_2:
     cad: {kind: stool_leg}
     spawn: {orientations: [upright]}
-    goal: {receptacle: base, site: socket_2, depth: full}
+    goal: {receptacle: base, site: socket_2, depth: 0.030}   # = stool_base socket_depth_mm
   leg_3:
     cad: {kind: stool_leg}
     spawn: {orientations: [upright]}
-    goal: {receptacle: base, site: socket_3, depth: full}
+    goal: {receptacle: base, site: socket_3, depth: 0.030}   # = stool_base socket_depth_mm
   leg_4:
     cad: {kind: stool_leg}
     spawn: {orientations: [upright]}
-    goal: {receptacle: base, site: socket_4, depth: full}
+    goal: {receptacle: base, site: socket_4, depth: 0.030}   # = stool_base socket_depth_mm
   foot_1:
     cad: {kind: stool_foot}
     spawn: {orientations: [upright]}
-    goal: {receptacle: leg_1, site: top, depth: full}
+    goal: {receptacle: leg_1, site: top, depth: 0.025}   # = stool_foot socket_depth_mm
   foot_2:
     cad: {kind: stool_foot}
     spawn: {orientations: [upright]}
-    goal: {receptacle: leg_2, site: top, depth: full}
+    goal: {receptacle: leg_2, site: top, depth: 0.025}   # = stool_foot socket_depth_mm
   foot_3:
     cad: {kind: stool_foot}
     spawn: {orientations: [upright]}
-    goal: {receptacle: leg_3, site: top, depth: full}
+    goal: {receptacle: leg_3, site: top, depth: 0.025}   # = stool_foot socket_depth_mm
   foot_4:
     cad: {kind: stool_foot}
     spawn: {orientations: [upright]}
-    goal: {receptacle: leg_4, site: top, depth: full}
+    goal: {receptacle: leg_4, site: top, depth: 0.025}   # = stool_foot socket_depth_mm
 
 shortest_path:                  # primitives per part, by spawn orientation (for SPL)
   upright: [GRASP, INSERT]

@@ -171,7 +171,8 @@ def inline_issues(tmp_path: Path, parts: str, head: str = HEAD) -> list[ConfigIs
 @pytest.mark.parametrize(("parts", "yaml_path", "fragment"), [
     ("  plate:\n    cad: {kind: stool_base}\n    fixed: true\n", "parts.plate",
      "only one fixed part may omit it (it takes the workcell's receptacle pose) and 'base'"),
-    ("  plate:\n    cad: {kind: stool_base}\n    fixed: true\n    pose: shelf\n", "parts.plate.pose",
+    ("  plate:\n    cad: {kind: stool_base}\n    fixed: true\n    pose: shelf\n",
+     "parts.plate.pose",
      "unknown workcell anchor 'shelf'; expected one of: receptacle, fixture"),
     ("  plate:\n    cad: {kind: stool_base}\n    fixed: true\n    pose: {xyz: [0.4, 0]}\n",
      "parts.plate.pose.xyz", "expected a list of 3 numbers"),
@@ -179,12 +180,13 @@ def inline_issues(tmp_path: Path, parts: str, head: str = HEAD) -> list[ConfigIs
      "a fixed part is placed before the task starts and takes no 'goal'"),
     (LEG + "    pose: {xyz: [0.4, 0, 0]}\n", "parts.leg_1.pose", "only fixed parts take a 'pose'"),
     (LEG.replace("0.02", "deep"), "parts.leg_1.goal.depth",
-     "expected a number (m) or 'full' (the site's own depth), got 'deep'"),
+     "expected a number, got 'deep'"),
     (LEG.replace("0.02", "-0.01"), "parts.leg_1.goal.depth", "out of range"),
     (LEG + "    requires: [base]\n", "parts.leg_1.requires[0]",
      "part 'base' is fixed (in place before the task starts); it cannot be a prerequisite"),
     (LEG + "  leg_2:\n    cad: {kind: stool_leg}\n    spawn: {orientations: [upright]}\n"
-           "    goal: {receptacle: base, site: socket_2, depth: 0.02}\n    requires: [leg_1, leg_1]\n",
+           "    goal: {receptacle: base, site: socket_2, depth: 0.02}\n"
+           "    requires: [leg_1, leg_1]\n",
      "parts.leg_2.requires[1]", "part 'leg_1' listed twice"),
     (LEG.replace("[upright]", "[upright, side]"), "shortest_path",
      "missing shortest path for spawn orientation 'side' (used by leg_1)"),

@@ -158,3 +158,25 @@ def test_spec_is_frozen(stool):
 
 def test_geometry_is_built_once(stool):
     assert stool.geometry("leg_1") is stool.geometry("leg_1")
+
+
+def cad_param(task: TaskSpec, part: str, name: str) -> float:
+    """Effective CAD parameter of a part: as written in the task, else the registry default."""
+    from arch_bt.cad.registry import CAD_KINDS
+
+    cad = task.part(part).cad
+    return cad.params.get(name, CAD_KINDS[cad.kind].params[name].default)
+
+
+@pytest.mark.parametrize("name", ["beam", "stool"])
+def test_furniture_depths_match_the_cad(name):
+    """The CAD exposes no per-site depth, so the task files write it: keep them in sync."""
+    task = load_task(TASKS / f"{name}.yaml")
+    for n in task.movable_parts:
+        goal = task.part(n).goal
+        if goal.site.startswith("socket_"):  # a leg into the base's blind socket
+            expect = cad_param(task, goal.receptacle, "socket_depth_mm")
+        else:  # a foot onto a leg's top: the foot's own blind socket
+            assert goal.site == "top"
+            expect = cad_param(task, n, "socket_depth_mm")
+        assert goal.depth == pytest.approx(expect * 1e-3), n

@@ -43,7 +43,6 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 FIXTURE_KIND = "fmb_fixture"  # the re-orientation fixture that a ``side`` spawn needs
-FULL_DEPTH = "full"
 
 
 class CadRegistry(Protocol):
@@ -76,7 +75,7 @@ class _Draft:
     orientations: tuple[str, ...] = ()
     receptacle: str | None = None
     site: str | None = None
-    depth: float | str | None = None
+    depth: float | None = None
     yaw_deg: float | None = 0.0
     requires: tuple[str, ...] = ()
     density: float | None = None
@@ -96,6 +95,8 @@ def load_task(path: str | Path, *, cad: CadRegistry | None = None) -> TaskSpec:
     doc = load_yaml(path)  # a syntax error cannot be recovered from: it raises here
     loader = _Loader(doc, path.parent, issues, cad)
     task = loader.run()
+    # report in reading order: other files' issues (the workcell) first, then this file by line
+    issues.items.sort(key=lambda i: (i.file == doc.file, i.line or 0))
     issues.raise_if_any()
     assert task is not None  # no issues means every piece was built
     log.debug("loaded task %r from %s: %d parts", task.name, task.file, len(task.parts))
@@ -318,14 +319,7 @@ class _Loader:
         d.receptacle = sec.string("receptacle", default=None)
         d.site = sec.string("site", default=None)
         d.yaw_deg = sec.number("yaw_deg", default=0.0, lo=-360.0, hi=360.0)
-        if sec.raw("depth", default=None) == FULL_DEPTH:
-            d.depth = FULL_DEPTH
-        elif sec.has("depth"):
-            if isinstance(sec.raw("depth"), str):
-                sec.error("depth", f"expected a number (m) or {FULL_DEPTH!r} (the site's own "
-                                   f"depth), got {sec.raw('depth')!r}")
-            else:
-                d.depth = sec.number("depth", default=None, lo=0.0, hi=1.0)
+        d.depth = sec.number("depth", default=None, lo=0.0, hi=1.0)
 
     # --- shortest paths --------------------------------------------------------------------
     def _shortest_paths(self, sec: Section | None) -> dict[str, tuple[str, ...]] | None:
@@ -421,7 +415,7 @@ class _Loader:
 
     def _poses(self, cyclic: set[str]) -> dict[str, Pose]:
         """World pose of every part whose chain resolves: fixed pose or nominal goal pose.
-        Also checks goal sites and resolves ``depth: full``."""
+        Also checks every goal site exists on its receptacle."""
         poses: dict[str, Pose] = {}
         failed: set[str] = set(cyclic)
 
@@ -464,21 +458,10 @@ class _Loader:
                         f"part {rec.name!r} ({rec.kind}) has no site {d.site!r}; its sites: "
                         f"{', '.join(sorted(sites))}")
             d.site = None
-            return
-        if d.depth == FULL_DEPTH:
-            depth = _site_depth(rec.geometry, d.site)
-            if depth is None:
-                d.sec.error(("goal", "depth"),
-                            f"site {d.site!r} of {rec.name!r} ({rec.kind}) has no depth of its "
-                            "own; give the depth in metres")
-                d.depth = None
-            else:
-                d.depth = depth
 
     def _goal_pose(self, d: _Draft, resolve) -> Pose | None:
         if (d.receptacle is None or d.receptacle not in self.drafts or d.site is None
-                or d.geometry is None or d.depth is None or d.depth == FULL_DEPTH
-                or d.yaw_deg is None):
+                or d.geometry is None or d.depth is None or d.yaw_deg is None):
             return None
         rec = self.drafts[d.receptacle]
         if rec.geometry is None:
@@ -488,7 +471,8 @@ class _Loader:
             return None
         yaw = Pose.from_xyz_rpy((0.0, 0.0, 0.0), (0.0, 0.0, np.radians(d.yaw_deg)))
         sink = Pose((0.0, 0.0, -float(d.depth)))
-        return rec_pose @ rec.geometry.sites[d.site] @ yaw @ sink @ d.geometry.sites["tip"].inverse()
+        site = rec.geometry.sites[d.site]
+        return rec_pose @ site @ yaw @ sink @ d.geometry.sites["tip"].inverse()
 
     def _reach(self, poses: Mapping[str, Pose], approach: float | None) -> None:
         if self.workcell is None or approach is None:
@@ -518,8 +502,8 @@ class _Loader:
                             tolerances=Tolerances(0.0, 0.0, 0.0), pose=self._fixed(d),
                             pose_anchor=d.pose_anchor)
         assert d.receptacle and d.site and d.tolerances is not None
-        goal = GoalSpec(d.receptacle, d.site, float(d.depth), float(d.yaw_deg or 0.0),
-                        full_depth=d.sec.value["goal"].get("depth") == FULL_DEPTH)
+        assert d.depth is not None
+        goal = GoalSpec(d.receptacle, d.site, d.depth, float(d.yaw_deg or 0.0))
         return PartSpec(d.name, cad, False, d.density, d.friction, d.tolerances,
                         orientations=d.orientations, goal=goal, requires=tuple(d.requires))
 
@@ -540,10 +524,3 @@ def _tolerances(sec: Section | None, base: Tolerances | None) -> Tolerances | No
         return None
     return Tolerances(**vals)
 
-
-def _site_depth(geometry: Any, site: str) -> float | None:
-    """The depth the CAD gives a receptacle site (socket / hole), if it exposes one."""
-    depths = getattr(geometry, "site_depths", None)
-    if depths is None or site not in depths:
-        return None
-    return float(depths[site])

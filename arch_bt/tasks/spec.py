@@ -67,9 +67,8 @@ class GoalSpec:
 
     receptacle: str
     site: str
-    depth: float  # m, resolved (``depth: full`` is replaced by the site's own depth)
+    depth: float  # m, how far the part's tip goes below the site along the site's -z
     yaw_deg: float = 0.0
-    full_depth: bool = False  # True when the file said ``depth: full``
 
 
 @dataclass(frozen=True)
