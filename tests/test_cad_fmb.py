@@ -10,7 +10,6 @@ import pytest
 from arch_bt.cad.decompose import decompose_union
 from arch_bt.cad.fmb import (
     FMB_SHAPES,
-    HOLE_LAYOUT_MM,
     fmb_board,
     fmb_fixture,
     fmb_hole_polygons_mm,

@@ -68,7 +68,8 @@ def test_socket_clearance_is_exact(base, leg_section, clearance):
     # the holed top slab: pieces touching the top face; hole boundary = gap to the leg section
     top = part.bounds()[1][2]
     leg = leg_section + site[:2]
-    pieces = [convex_hull(p[:, :2] * 1000) for p in part.collision if p[:, 2].max() == pytest.approx(top)]
+    top_slab = [p for p in part.collision if p[:, 2].max() == pytest.approx(top)]
+    pieces = [convex_hull(p[:, :2] * 1000) for p in top_slab]
     near = [boundary_distance(leg, p) for p in pieces]
     assert min(near) == pytest.approx(clearance, abs=1e-6)
 

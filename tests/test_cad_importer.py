@@ -14,7 +14,9 @@ from arch_bt.cad.mesh import box_mesh
 from arch_bt.errors import MeshFileError
 
 FMB_DIR = Path("/work/shared/fmb_cad")
-needs_fmb = pytest.mark.skipif(not (FMB_DIR / "measurements.json").is_file(), reason="FMB CAD not present")
+needs_fmb = pytest.mark.skipif(
+    not (FMB_DIR / "measurements.json").is_file(), reason="FMB CAD folder not present"
+)
 
 
 def _measurements() -> dict:

@@ -19,7 +19,8 @@ o3d = pytest.importorskip("open3d")
 
 def _o3d_watertight(m: TriMesh) -> bool:
     om = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(np.array(m.vertices)), o3d.utility.Vector3iVector(np.array(m.faces))
+        o3d.utility.Vector3dVector(np.array(m.vertices)),
+        o3d.utility.Vector3iVector(np.array(m.faces)),
     )
     return bool(om.is_watertight() and om.is_orientable())
 

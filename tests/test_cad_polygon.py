@@ -75,7 +75,8 @@ def test_miter_offset_moves_every_edge_by_d_also_at_reflex_corners():
 def test_point_in_polygon_and_min_gap():
     sq = rectangle(2.0, 2.0)
     assert point_in_polygon([0.0, 0.0], sq) and not point_in_polygon([1.5, 0.0], sq)
-    assert points_in_polygon(np.array([[0, 0], [5, 5], [0.9, -0.9]]), sq).tolist() == [True, False, True]
+    pts = np.array([[0, 0], [5, 5], [0.9, -0.9]])
+    assert points_in_polygon(pts, sq).tolist() == [True, False, True]
     inner = transform2d(rectangle(1.0, 1.0), 0.0, 0.2, 0.0)
     assert min_gap(inner, sq) == pytest.approx(0.3)
     assert min_gap(transform2d(inner, 0.0, 1.0, 0.0), sq) <= 0.0  # pokes out

@@ -113,7 +113,9 @@ def _decompose(rings: list[np.ndarray]) -> list[Polygon]:
 
     pieces: list[np.ndarray] = []
     for eb, et, xa, xb in runs:
-        quad = np.array([[xa, y_at(eb, xa)], [xb, y_at(eb, xb)], [xb, y_at(et, xb)], [xa, y_at(et, xa)]])
+        quad = np.array(
+            [[xa, y_at(eb, xa)], [xb, y_at(eb, xb)], [xb, y_at(et, xb)], [xa, y_at(et, xa)]]
+        )
         if signed_area(quad) <= tol * scale:
             continue
         pieces.append(remove_collinear(quad))

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from arch_bt.cad.decompose import decompose_polygon, decompose_region, decompose_union
+from arch_bt.cad.decompose import decompose_polygon, decompose_region
 from arch_bt.cad.mesh import TriMesh, convex_prism_vertices, extrude_region
 from arch_bt.cad.polygon import (
     Polygon,
@@ -179,7 +179,8 @@ def peg_section(shape: str) -> PegSection:
     try:
         return _SECTIONS[shape]()
     except KeyError:
-        raise GeometryError(f"unknown FMB shape {shape!r}; known: {', '.join(FMB_SHAPES)}") from None
+        known = ", ".join(FMB_SHAPES)
+        raise GeometryError(f"unknown FMB shape {shape!r}; known: {known}") from None
 
 
 def fmb_profile_mm(shape: str) -> tuple[Polygon, ...]:
@@ -243,9 +244,8 @@ def board_holes_mm(clearance_mm: float) -> dict[str, list[Polygon]]:
     out = {}
     for shape in FMB_SHAPES:
         x, y, yaw = HOLE_LAYOUT_MM[shape]
-        out[shape] = [
-            transform2d(h, math.radians(yaw), x, y) for h in fmb_hole_polygons_mm(shape, clearance_mm)
-        ]
+        holes = fmb_hole_polygons_mm(shape, clearance_mm)
+        out[shape] = [transform2d(h, math.radians(yaw), x, y) for h in holes]
     return out
 
 
@@ -264,7 +264,9 @@ def fmb_board(
     mesh = extrude_region(outer, holes, 0.0, thickness_mm, pieces=pieces)
     vol = (area(outer) - sum(area(h) for h in holes)) * thickness_mm
     sites = {
-        f"hole_{s}": Pose.from_xyz_rpy((x * MM, y * MM, thickness_mm * MM), (0, 0, math.radians(yaw)))
+        f"hole_{s}": Pose.from_xyz_rpy(
+            (x * MM, y * MM, thickness_mm * MM), (0.0, 0.0, math.radians(yaw))
+        )
         for s, (x, y, yaw) in HOLE_LAYOUT_MM.items()
     }
     log.debug("fmb_board: %d holes, %d convex pieces", len(holes), len(pieces))

@@ -33,7 +33,12 @@ def _positive(**kw: float) -> None:
 
 
 def _layers(
-    outer: Polygon, holes: list[Polygon], z_lo: float, z_hi: float, z_split: float, holes_above: bool
+    outer: Polygon,
+    holes: list[Polygon],
+    z_lo: float,
+    z_hi: float,
+    z_split: float,
+    holes_above: bool,
 ) -> tuple[list[TriMesh], list[np.ndarray], float]:
     """Two stacked closed slabs: one with `holes` (through), one solid; output in metres."""
     if not z_lo < z_split < z_hi:
@@ -188,7 +193,12 @@ def beam_foot(
     clearance_mm: float = 1.0,
 ) -> PartGeometry:
     return _foot(
-        "beam_foot", size_mm, height_mm, socket_depth_mm, _square_leg_section(leg_side_mm), clearance_mm
+        "beam_foot",
+        size_mm,
+        height_mm,
+        socket_depth_mm,
+        _square_leg_section(leg_side_mm),
+        clearance_mm,
     )
 
 
@@ -227,5 +237,10 @@ def stool_foot(
     clearance_mm: float = 1.0,
 ) -> PartGeometry:
     return _foot(
-        "stool_foot", size_mm, height_mm, socket_depth_mm, _round_leg_section(leg_diameter_mm), clearance_mm
+        "stool_foot",
+        size_mm,
+        height_mm,
+        socket_depth_mm,
+        _round_leg_section(leg_diameter_mm),
+        clearance_mm,
     )

@@ -20,6 +20,7 @@ from arch_bt.errors import MeshFileError
 log = logging.getLogger(__name__)
 
 COLLISION_MODES = ("convex_hull", "convex_groups", "static_trimesh")
+_STL_RECORD = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 _OBJ_IGNORED = {"vt", "vn", "vp", "mtllib", "usemtl", "s", "l", "p", "#"}
 
 
@@ -146,7 +147,7 @@ def _read_stl(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if len(data) >= 84:
         (n,) = struct.unpack("<I", data[80:84])
         if len(data) == 84 + 50 * n:
-            rec = np.frombuffer(data, dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]), count=n, offset=84)
+            rec = np.frombuffer(data, dtype=_STL_RECORD, count=n, offset=84)
             tri = rec["v"].astype(np.float64).reshape(-1, 3)
             return tri, np.arange(3 * n, dtype=np.int64).reshape(-1, 3)
     if not data.lstrip().startswith(b"solid"):

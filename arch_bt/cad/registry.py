@@ -62,7 +62,9 @@ class ParamSpec:
     def range_text(self) -> str:
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
         hi = "inf" if self.hi is None else f"{self.hi:g}"
-        return f"{'(' if self.lo_open or self.lo is None else '['}{lo}, {hi}{')' if self.hi_open or self.hi is None else ']'}"
+        left = "(" if self.lo_open or self.lo is None else "["
+        right = ")" if self.hi_open or self.hi is None else "]"
+        return f"{left}{lo}, {hi}{right}"
 
 
 @dataclass(frozen=True)
@@ -112,7 +114,7 @@ def default_kinds() -> dict[str, CadKind]:
             "fmb_board",
             fmb.fmb_board,
             {
-                "clearance_mm": ParamSpec(float, 1.5, lo=0.0, hi=5.0, hi_open=True, doc="mm per side"),
+                "clearance_mm": ParamSpec(float, 1.5, lo=0.0, hi=5.0, hi_open=True, doc="per side"),
                 "thickness_mm": _pos(50.0, hi=500.0),
                 "size_mm": ParamSpec(float, 230.0, lo=200.0, hi=1000.0),
             },
@@ -121,7 +123,10 @@ def default_kinds() -> dict[str, CadKind]:
         CadKind(
             "fmb_fixture",
             fmb.fmb_fixture,
-            {"plate_mm": _pos(7.0, hi=50.0), "slot_offset_mm": ParamSpec(float, 20.0, lo=0.0, hi=70.0)},
+            {
+                "plate_mm": _pos(7.0, hi=50.0),
+                "slot_offset_mm": ParamSpec(float, 20.0, lo=0.0, hi=70.0),
+            },
             "FMB re-orientation fixture",
         ),
         CadKind(
@@ -137,7 +142,11 @@ def default_kinds() -> dict[str, CadKind]:
                 "clearance_mm": clearance,
             },
         ),
-        CadKind("beam_leg", furniture.beam_leg, {"side_mm": _pos(30.0, hi=80.0), "length_mm": _pos(120.0)}),
+        CadKind(
+            "beam_leg",
+            furniture.beam_leg,
+            {"side_mm": _pos(30.0, hi=80.0), "length_mm": _pos(120.0)},
+        ),
         CadKind(
             "beam_foot",
             furniture.beam_foot,
@@ -162,7 +171,9 @@ def default_kinds() -> dict[str, CadKind]:
             },
         ),
         CadKind(
-            "stool_leg", furniture.stool_leg, {"diameter_mm": _pos(30.0, hi=80.0), "length_mm": _pos(120.0)}
+            "stool_leg",
+            furniture.stool_leg,
+            {"diameter_mm": _pos(30.0, hi=80.0), "length_mm": _pos(120.0)},
         ),
         CadKind(
             "stool_foot",
