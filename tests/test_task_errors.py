@@ -197,6 +197,7 @@ def inline_issues(tmp_path: Path, parts: str, head: str = HEAD) -> list[ConfigIs
     (LEG.replace("receptacle: base", "receptacle: leg_1"), "parts.leg_1.goal.receptacle",
      "dependency cycle: leg_1 -> leg_1"),
     (LEG + "    density: 0\n", "parts.leg_1.density", "out of range"),
+    (LEG + "  7:\n    cad: {kind: stool_leg}\n", "parts.7", "part names must be non-empty strings"),
 ])
 def test_inline_rule(tmp_path, parts, yaml_path, fragment):
     issues = inline_issues(tmp_path, parts)

@@ -195,9 +195,11 @@ class _Loader:
         if not sec.value:
             sec.error(None, "a task needs at least one part")
         implicit: list[str] = []
+        for raw_key in list(sec.value):
+            if not isinstance(raw_key, str) or not raw_key:
+                sec.error(str(raw_key), f"part names must be non-empty strings, got {raw_key!r}")
         for key, psec in sec.sections():
-            if not isinstance(key, str) or not key:
-                sec.error(key, f"part names must be non-empty strings, got {key!r}")
+            if key in self.drafts or not isinstance(psec.path[-1], str) or not key:
                 continue
             fixed = psec.boolean("fixed", default=False) if psec.ok else False
             d = _Draft(key, psec, bool(fixed))
