@@ -22,6 +22,8 @@ from arch_bt.tasks import TaskSpec
 log = logging.getLogger(__name__)
 
 FIXTURE = "fixture"
+_FIXTURE_COLOR = (0.25, 0.25, 0.28, 1.0)
+_RECEPTACLE_COLOR = (0.75, 0.15, 0.15, 1.0)
 
 _PALETTE = [
     (0.85, 0.37, 0.0), (0.0, 0.45, 0.70), (0.0, 0.62, 0.45), (0.94, 0.89, 0.26),
@@ -57,12 +59,16 @@ def build_scene(task: TaskSpec, seed: int = 0, gui: bool = False, settle_s: floa
     wc = task.workcell
     be = PyBulletBackend(wc, gui=gui)
     try:
-        be.add_part(FIXTURE, build_part("fmb_fixture", {}, None), wc.fixture, fixed=True,
-                    color=(0.25, 0.25, 0.28, 1.0))
+        # The re-orientation fixture belongs to the workcell; a task may also list it as a
+        # fixed part anchored at the workcell's fixture pose (FMB does), then it is built once.
+        if not any(task.part(n).pose_anchor == "fixture" for n in task.fixed_parts):
+            be.add_part(FIXTURE, build_part("fmb_fixture", {}, None), wc.fixture, fixed=True,
+                        color=_FIXTURE_COLOR)
         for name in task.fixed_parts:
             spec = task.part(name)
+            color = _FIXTURE_COLOR if spec.pose_anchor == "fixture" else _RECEPTACLE_COLOR
             be.add_part(name, task.geometry(name), task.fixed_pose(name), fixed=True,
-                        friction=spec.friction, color=(0.75, 0.15, 0.15, 1.0))
+                        friction=spec.friction, color=color)
         if placements is None:
             rng = np.random.default_rng(seed)
             placements = {pl.name: pl for pl in sample_placements(spawn_items(task),
@@ -90,8 +96,8 @@ def presentation_camera(task: TaskSpec):
     from dataclasses import replace
 
     cam = task.workcell.camera
-    return replace(cam, eye=(1.25, -0.75, 0.85), target=(0.42, -0.02, 0.05), up=(0.0, 0.0, 1.0),
-                   fov_y_deg=45.0)
+    return replace(cam, eye=(1.05, -0.62, 0.62), target=(0.46, -0.04, 0.03), up=(0.0, 0.0, 1.0),
+                   fov_y_deg=42.0)
 
 
 def goal_errors(scene: Scene) -> dict[str, tuple[float, float]]:
