@@ -121,3 +121,4 @@ def test_to_obj_writes_loadable_file(tmp_path):
     b.to_obj(tmp_path / "box.obj")
     part = load_mesh_file(tmp_path / "box.obj")
     assert part.solids[0].is_watertight() and part.volume() == pytest.approx(1.0)
+

@@ -9,6 +9,7 @@ import pytest
 
 from arch_bt.cad.decompose import decompose_polygon, decompose_region, decompose_union
 from arch_bt.cad.fmb import FMB_SHAPES, board_holes_mm, peg_section
+from arch_bt.cad.mesh import extrude_region
 from arch_bt.cad.polygon import (
     area,
     circle,
@@ -139,3 +140,42 @@ def test_board_region_decomposes_exactly_into_few_pieces(clearance):
     pieces = decompose_region(outer, holes)
     _assert_exact_tiling(pieces, outer, holes)
     assert len(pieces) < 400
+
+
+def test_region_with_outer_none_is_the_union_of_the_polygons():
+    prongs = list(peg_section("3prong").profile)
+    assert len(decompose_region(None, prongs)) == 3
+
+
+def test_overlapping_holes_are_rejected():
+    outer = rectangle(10.0, 10.0)
+    with pytest.raises(GeometryError, match="overlap"):
+        decompose_region(outer, [rectangle(2.0, 2.0), rectangle(2.0, 2.0, (1.0, 0.5))])
+    with pytest.raises(GeometryError, match="inside the outline"):
+        decompose_region(outer, [rectangle(2.0, 2.0, (5.0, 0.0))])
+
+
+def _random_region(seed: int):
+    """A plate with randomly rotated FMB holes on a jittered grid (fixed seed)."""
+    rng = np.random.default_rng(seed)
+    shapes = list(FMB_SHAPES)
+    holes = []
+    for ix in range(3):
+        for iy in range(3):
+            shape = shapes[rng.integers(len(shapes))]
+            d, yaw = rng.uniform(0.1, 2.0), rng.uniform(0, 2 * math.pi)
+            x, y = -60.0 + 60.0 * ix + rng.uniform(-3, 3), -60.0 + 60.0 * iy + rng.uniform(-3, 3)
+            for h in peg_section(shape).profile:
+                holes.append(transform2d(miter_offset(h, d), yaw, x, y))
+    return rectangle(190.0, 190.0), holes
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_randomly_rotated_holes_decompose_exactly_and_extrude_watertight(seed):
+    outer, holes = _random_region(seed)
+    pieces = decompose_region(outer, holes)
+    _assert_exact_tiling(pieces, outer, holes)
+    mesh = extrude_region(outer, holes, 0.0, 10.0, pieces=pieces)
+    assert mesh.is_watertight()
+    expected = (area(outer) - sum(area(h) for h in holes)) * 10.0
+    assert mesh.volume() == pytest.approx(expected, rel=1e-9)

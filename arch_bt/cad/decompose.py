@@ -26,7 +26,9 @@ from arch_bt.cad.polygon import (
     convex_hull,
     is_convex,
     orient_ccw,
+    points_in_polygon,
     remove_collinear,
+    segments_cross,
     signed_area,
 )
 from arch_bt.errors import GeometryError
@@ -41,18 +43,39 @@ def decompose_polygon(poly: np.ndarray) -> list[Polygon]:
 
 def decompose_union(polys: Sequence[np.ndarray]) -> list[Polygon]:
     """Convex pieces of a union of disjoint simple polygons (e.g. the three prongs of 3prong)."""
-    rings = [orient_ccw(p) for p in polys]
+    rings = [orient_ccw(as_polygon(p, f"polygon {i}")) for i, p in enumerate(polys)]
+    if not rings:
+        raise GeometryError("decompose_union: no polygons")
+    for i in range(len(rings)):
+        for j in range(i):
+            if segments_cross(rings[i], rings[j]) or points_in_polygon(rings[i][:1], rings[j])[0]:
+                raise GeometryError(f"decompose_union: polygons {j} and {i} overlap")
     if all(is_convex(r) for r in rings):
         return [remove_collinear(r) for r in rings]
     return _decompose(rings)
 
 
-def decompose_region(outer: np.ndarray, holes: Sequence[np.ndarray] = ()) -> list[Polygon]:
-    """Convex pieces of `outer` minus disjoint `holes` that lie strictly inside it."""
+def decompose_region(
+    outer: np.ndarray | None, holes: Sequence[np.ndarray] = ()
+) -> list[Polygon]:
+    """Convex pieces of `outer` minus disjoint `holes` that lie strictly inside it.
+
+    With ``outer=None`` the region is the union of the (disjoint) `holes` polygons instead.
+    """
+    if outer is None:
+        return decompose_union(holes)
     outer = orient_ccw(as_polygon(outer, "outer"))
     hs = [orient_ccw(as_polygon(h, f"hole {i}")) for i, h in enumerate(holes)]
     if not hs and is_convex(outer):
         return [remove_collinear(outer)]
+    for i, h in enumerate(hs):
+        if segments_cross(h, outer) or not np.all(points_in_polygon(h, outer)):
+            raise GeometryError(f"decompose_region: hole {i} is not strictly inside the outline")
+        for j in range(i):
+            if segments_cross(h, hs[j]) or points_in_polygon(h[:1], hs[j])[0]:
+                raise GeometryError(f"decompose_region: holes {j} and {i} overlap")
+            if points_in_polygon(hs[j][:1], h)[0]:
+                raise GeometryError(f"decompose_region: hole {j} lies inside hole {i}")
     return _decompose([outer, *hs])
 
 
