@@ -209,3 +209,14 @@ def test_goal_pose_formula_seats_the_peg_tip_at_the_requested_depth(boards):
     goal = Pose((0.1, 0.2, 0.0)) @ site @ Pose((0, 0, -depth)) @ peg.sites["tip"].inverse()
     tip_world = goal @ peg.sites["tip"]
     assert tip_world.p == pytest.approx([0.1 + site.p[0], 0.2 + site.p[1], 0.05 - depth])
+
+
+def test_3prong_hole_prongs_sit_where_the_real_board_has_them(boards):
+    """README: Ø≈14.9 holes at (−13.045, −91.714), (6.955, −91.714), (−3.045, −74.393), mesh frame."""
+    board_centre = np.array([4.143, -14.934])
+    real = np.array([[-13.045, -91.714], [6.955, -91.714], [-3.045, -74.393]]) - board_centre
+    site = boards[1.5].sites["hole_3prong"]
+    centres_m = np.array([[*(p.mean(axis=0) / 1000), 0.0] for p in peg_section("3prong").profile])
+    ours = site.transform_points(centres_m)[:, :2] * 1000
+    for r in real:
+        assert min(np.linalg.norm(ours - r, axis=1)) < 0.1
