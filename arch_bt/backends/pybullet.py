@@ -36,6 +36,9 @@ from arch_bt.workcell import WorkcellConfig
 log = logging.getLogger(__name__)
 
 _PYBULLET_DATA = "pybullet_data:"
+#: Rolling resistance (m) of parts: plastic on wood is about 1e-4 m. Without it a round peg
+#: lying on the table rocks on its facets for seconds after being dropped.
+ROLLING_FRICTION = 1e-4
 
 
 @dataclass(frozen=True)
@@ -174,7 +177,7 @@ class PyBulletBackend:
             baseInertialFramePosition=list(inertial.position),
             baseInertialFrameOrientation=list(inertial.orientation), physicsClientId=cid,
         )
-        kw = dict(lateralFriction=friction, spinningFriction=0.001, rollingFriction=0.0,
+        kw = dict(lateralFriction=friction, spinningFriction=0.001, rollingFriction=ROLLING_FRICTION,
                   collisionMargin=self.workcell.physics.collision_margin)
         if diag is not None:
             kw["localInertiaDiagonal"] = list(np.asarray(diag, float))
