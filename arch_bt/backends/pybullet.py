@@ -317,9 +317,25 @@ class PyBulletBackend:
                 p.resetJointState(self.robot_uid, j, v, w, physicsClientId=self._cid)
 
     def solve_ik(self, pose: Pose, seed: np.ndarray | None = None, tol_pos: float = 1e-4,
-                 tol_rot: float = 1e-3, iterations: int = 6) -> np.ndarray | None:
+                 tol_rot: float = 1e-3, iterations: int = 6, restarts: int = 0,
+                 rng: np.random.Generator | None = None) -> np.ndarray | None:
         """Plain damped IK repeated from ``seed`` (it converges to ~1e-6 m where the null-space
-        variant stalls at ~1 mm), then checked against tolerances and joint limits."""
+        variant stalls at ~1 mm), then checked against tolerances and joint limits. With
+        ``restarts`` > 0, failures are retried from seeds drawn uniformly within the limits."""
+        q = self._solve_ik_from(pose, seed, tol_pos, tol_rot, iterations)
+        if q is not None or restarts <= 0:
+            return q
+        r = self.workcell.robot
+        rng = rng if rng is not None else np.random.default_rng(0)
+        for _ in range(restarts):
+            q = self._solve_ik_from(pose, rng.uniform(r.joint_lower, r.joint_upper), tol_pos,
+                                    tol_rot, iterations)
+            if q is not None:
+                return q
+        return None
+
+    def _solve_ik_from(self, pose: Pose, seed: np.ndarray | None, tol_pos: float, tol_rot: float,
+                       iterations: int) -> np.ndarray | None:
         r = self.workcell.robot
         saved = [(s[0], s[1]) for s in p.getJointStates(self.robot_uid, self._arm, physicsClientId=self._cid)]
         q = np.array(self.joint_positions() if seed is None else seed, dtype=float)
