@@ -24,6 +24,7 @@ from arch_bt.geometry import Pose
 
 MM = 1e-3
 PANDA_MAX_OPENING_MM = 80.0
+LEG_GRASP_BELOW_TOP_MM = 28.0  # grasp site depth below a leg's top face
 
 
 def _positive(**kw: float) -> None:
@@ -105,7 +106,9 @@ def _leg(name: str, section: Polygon, length_mm: float, z_sym: int) -> PartGeome
         sites={
             "tip": Pose((0.0, 0.0, -h * MM)),
             "top": Pose((0.0, 0.0, h * MM)),
-            "grasp": Pose((0.0, 0.0, 0.0)),
+            # Held near the top: the Panda palm is ~38 mm above the TCP, so grasping a 120 mm
+            # leg at its middle would press its top into the palm.
+            "grasp": Pose((0.0, 0.0, (h - LEG_GRASP_BELOW_TOP_MM) * MM)),
         },
         z_symmetry_order=z_sym,
         flip_symmetric=True,

@@ -298,3 +298,8 @@ def build_part(
 ) -> PartGeometry:
     """Build (or fetch from the shared cache) a part of a registered kind."""
     return _DEFAULT_FACTORY.build(kind, params, base_dir)
+
+
+def clear_cache() -> None:
+    """Forget every built part (benchmarks use it to time the cold path)."""
+    _DEFAULT_FACTORY.clear()

@@ -1,0 +1,90 @@
+"""Benchmark: time to build each task's workcell and physics throughput of the loaded scene.
+
+    .venv/bin/python bench/workcell_speed.py --out results/workcell_speed.json
+
+Writes JSON with the machine's description. Throughput is measured with the arm holding its
+home pose and every part resting (the steady state between primitives); "physics steps/s" counts
+1 kHz substeps, "control steps/s" 125 Hz control periods (8 substeps each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import pybullet as p
+
+from arch_bt.backends.scene import build_scene
+from arch_bt.cad.registry import clear_cache
+from arch_bt.tasks import load_task
+
+REPO = Path(__file__).resolve().parent.parent
+log = logging.getLogger("bench.workcell_speed")
+
+
+def machine() -> dict:
+    return {"platform": platform.platform(), "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+            "pybullet_api": p.getAPIVersion()}
+
+
+def measure(task_name: str, repeats: int, control_steps: int) -> dict:
+    path = REPO / "tasks" / f"{task_name}.yaml"
+    loads, builds, rates = [], [], []
+    for k in range(repeats):
+        clear_cache()  # the cold path: CAD generation included
+        t0 = time.perf_counter()
+        task = load_task(path)
+        loads.append(time.perf_counter() - t0)
+        scene = build_scene(task, seed=k, settle_s=0.0)
+        builds.append(scene.build_seconds)
+        try:
+            be = scene.backend
+            be.step(125)  # settle first
+            t0 = time.perf_counter()
+            be.step(control_steps)
+            dt = time.perf_counter() - t0
+            rates.append(control_steps / dt)
+        finally:
+            scene.close()
+    sub = load_task(path).workcell.physics.substeps
+    cps = statistics.median(rates)
+    return {
+        "task": task_name,
+        "parts": len(task.parts),
+        "load_task_s_median": statistics.median(loads),
+        "build_scene_s_median": statistics.median(builds),
+        "build_total_s_median": statistics.median(a + b for a, b in zip(loads, builds)),
+        "control_steps_per_s_median": cps,
+        "physics_steps_per_s_median": cps * sub,
+        "real_time_factor": cps / task.workcell.physics.control_hz,
+        "repeats": repeats,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=REPO / "results" / "workcell_speed.json")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--control-steps", type=int, default=1250)
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    rows = [measure(t, args.repeats, args.control_steps) for t in ("fmb", "beam", "stool")]
+    report = {"benchmark": "workcell_speed", "machine": machine(), "results": rows}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2))
+    for r in rows:
+        log.info("%-6s load %.2f s  build %.2f s  %.0f physics steps/s  (%.1fx real time)",
+                 r["task"], r["load_task_s_median"], r["build_scene_s_median"],
+                 r["physics_steps_per_s_median"], r["real_time_factor"])
+    log.info("wrote %s", args.out)
+
+
+if __name__ == "__main__":
+    main()
