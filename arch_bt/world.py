@@ -1,0 +1,57 @@
+"""What the robot believes about the world: estimated part poses and the assembly state.
+
+Skills and policies read part poses from a :class:`WorldModel`, never from the simulator
+directly. :class:`GroundTruthWorld` reads the backend's true poses (oracles, "true poses"
+suites); a perception-backed model (see ``perception/``) implements the same interface and the
+configuration chooses which one a run uses. Ground truth is then used only to score.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+from arch_bt.backend import Backend
+from arch_bt.geometry import Pose
+
+
+@dataclass
+class AssemblyState:
+    """Which parts are assembled, and what the gripper holds (the robot's own bookkeeping)."""
+
+    done: set[str] = field(default_factory=set)
+    held: str | None = None
+
+    def mark_done(self, part: str) -> None:
+        self.done.add(part)
+
+    def mark_undone(self, part: str) -> None:
+        self.done.discard(part)
+
+
+@runtime_checkable
+class WorldModel(Protocol):
+    source: str  # "ground_truth" or "perception"
+    state: AssemblyState
+
+    def part_pose(self, name: str) -> Pose:
+        """Current best estimate of a body's pose (part frame, world coordinates)."""
+
+    def refresh(self, names: list[str] | None = None) -> None:
+        """Re-estimate (perception) or re-read (ground truth) the given parts, or all."""
+
+
+class GroundTruthWorld:
+    """Poses read from the simulator: for oracles and for suites that say perception is off."""
+
+    source = "ground_truth"
+
+    def __init__(self, backend: Backend, state: AssemblyState | None = None):
+        self._backend = backend
+        self.state = state if state is not None else AssemblyState()
+
+    def part_pose(self, name: str) -> Pose:
+        return self._backend.body_pose(name)
+
+    def refresh(self, names: list[str] | None = None) -> None:
+        return None  # always current
