@@ -1,0 +1,320 @@
+"""Joint-space motion planning with OMPL, validity checked by a caller-supplied function.
+
+* **RRTConnect** by default (a fresh planner per query).
+* **PRM**, multi-query: one roadmap per :class:`JointPlanner` (that is, per workcell), grown on
+  its first query and extended by every later one. OMPL's PRM checks an edge only when it adds it,
+  and parts move between queries, so every PRM answer is re-checked densely against the current
+  world; when a stale edge fails, the query falls back to RRTConnect for the rest of its budget
+  (``PlanResult.fallback``). This is the nearest the OMPL 2.0.1 wheel comes to the paper's
+  lazyPRM (LazyPRM is not exposed to Python).
+* **Bounded, sliced solving.** ``solve()`` holds the GIL, so a query never runs in one call: a
+  :class:`PlanningJob` advances by ``slice_s`` of planner time per :meth:`PlanningJob.step` and the
+  caller (a skill generator, i.e. the behaviour tree's tick) yields between slices. RRTConnect and
+  PRM keep their trees/roadmap between ``solve()`` calls, so slicing loses no work. Each query has a
+  total time budget; running out is ``no_plan``.
+* After a solution: shortcut simplification under a time budget (OMPL ``PathSimplifier.simplify``),
+  then densification to at most ``densify_step`` rad per joint between waypoints (the TOPP-RA
+  spline through sparse waypoints would otherwise leave the checked polyline), then a dense
+  re-check at ``check_step`` rad.
+
+Gotchas of the OMPL wheel met here: a PRM needs its ProblemDefinition *before* ``setup()`` (it
+segfaults in ``growRoadmap`` otherwise); states are read with ``s[0:dof]`` (no bounds check);
+``bool(status)`` is true for approximate solutions, so ``hasExactSolution()`` is used.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from arch_bt.errors import ArchError
+
+log = logging.getLogger(__name__)
+ou.setLogLevel(ou.LOG_ERROR)
+
+ALGORITHMS = ("rrtconnect", "prm")
+
+
+class PlanningError(ArchError):
+    """Bad planner input (unknown algorithm, wrong dimensions)."""
+
+
+class PlanStatus(enum.Enum):
+    RUNNING = "running"
+    SOLVED = "solved"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    algorithm: str = "rrtconnect"
+    time_budget_s: float = 1.0  # planner time per query (slices summed), simplification excluded
+    slice_s: float = 0.004  # planner time per PlanningJob.step (one control tick)
+    edge_resolution: float = 0.02  # rad: OMPL's motion-validity step along edges
+    simplify_budget_s: float = 0.01
+    densify_step: float = 0.02  # rad: max joint change between consecutive output waypoints
+    check_step: float = 0.01  # rad: dense re-check of the final path (and of a straight line)
+    prm_roadmap_s: float = 0.5  # roadmap growth on the first PRM query (not counted per query)
+    range: float = 0.0  # RRTConnect extension length (rad); 0 = OMPL default (20% of extent)
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise PlanningError(f"unknown planner {self.algorithm!r}; expected one of {ALGORITHMS}")
+        for name in ("time_budget_s", "slice_s", "edge_resolution", "densify_step", "check_step"):
+            if not getattr(self, name) > 0:
+                raise PlanningError(f"PlannerConfig.{name} must be positive")
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    status: PlanStatus
+    path: np.ndarray | None  # (N, dof) densified joint waypoints, start first; None on failure
+    reason: str  # "" when solved; "no_plan" | "collision" (start or goal invalid)
+    message: str
+    algorithm: str
+    planning_s: float  # wall time inside solve() (all slices)
+    simplify_s: float  # wall time of simplification + densification + re-check
+    slices: int
+    fallback: bool = False  # PRM answer failed the re-check and RRTConnect finished the query
+
+    @property
+    def ok(self) -> bool:
+        return self.status is PlanStatus.SOLVED
+
+    @property
+    def total_s(self) -> float:
+        return self.planning_s + self.simplify_s
+
+
+def densify(path: np.ndarray, step: float) -> np.ndarray:
+    """Insert points so that no joint moves more than ``step`` between consecutive rows."""
+    path = np.asarray(path, float)
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / step)))
+        for k in range(1, n + 1):
+            out.append(a + (b - a) * (k / n))
+    return np.array(out)
+
+
+class JointPlanner:
+    """Plans between joint configurations; ``is_valid(q)`` is the state validity test."""
+
+    def __init__(self, lower: Sequence[float], upper: Sequence[float],
+                 is_valid: Callable[[np.ndarray], bool], config: PlannerConfig | None = None,
+                 first_invalid: Callable[[np.ndarray], int] | None = None):
+        self.lower = np.asarray(lower, float)
+        self.upper = np.asarray(upper, float)
+        self.dof = len(self.lower)
+        self.config = config or PlannerConfig()
+        self.is_valid = is_valid
+        #: batch check of many states (index of the first invalid one, -1 if none); optional
+        self.first_invalid = first_invalid or (
+            lambda Q: next((i for i, q in enumerate(Q) if not is_valid(q)), -1))
+        space = ob.RealVectorStateSpace(self.dof)
+        bounds = ob.RealVectorBounds(self.dof)
+        for i in range(self.dof):
+            bounds.setLow(i, float(self.lower[i]))
+            bounds.setHigh(i, float(self.upper[i]))
+        space.setBounds(bounds)
+        self._space, self._bounds = space, bounds
+        si = ob.SpaceInformation(space)
+        dof = self.dof
+        si.setStateValidityChecker(lambda s: bool(is_valid(np.array(s[0:dof]))))
+        si.setStateValidityCheckingResolution(self.config.edge_resolution / space.getMaximumExtent())
+        si.setup()
+        self._si = si
+        self._prm = None
+        self._prm_pdefs: list = []  # keep every ProblemDefinition the PRM saw alive
+
+    # ------------------------------------------------------------------ helpers
+    def _state(self, q: np.ndarray):
+        s = self._si.allocState()
+        s[0:self.dof] = [float(v) for v in q]
+        return s
+
+    def path_is_valid(self, path: np.ndarray, step: float | None = None) -> bool:
+        """Dense re-check: every state at most ``step`` rad (per joint) apart is valid."""
+        dense = densify(path, step or self.config.check_step)
+        return self.first_invalid(dense) < 0
+
+    def _pdef(self, q_start: np.ndarray, goals: Sequence[np.ndarray]):
+        pdef = ob.ProblemDefinition(self._si)
+        pdef.addStartState(self._state(q_start))
+        if len(goals) == 1:
+            pdef.setGoalState(self._state(goals[0]))
+        else:
+            g = ob.GoalStates(self._si)
+            for q in goals:
+                g.addState(self._state(q))
+            pdef.setGoal(g)
+        return pdef
+
+    def _prm_planner(self, pdef):
+        if self._prm is None:
+            prm = og.PRM(self._si)
+            prm.setProblemDefinition(pdef)  # before setup(): see module docstring
+            prm.setup()
+            t0 = time.perf_counter()
+            prm.growRoadmap(self.config.prm_roadmap_s)
+            log.info("PRM roadmap: %d milestones in %.2f s", prm.milestoneCount(),
+                     time.perf_counter() - t0)
+            self._prm = prm
+        else:
+            self._prm.clearQuery()
+            self._prm.setProblemDefinition(pdef)
+        self._prm_pdefs.append(pdef)
+        return self._prm
+
+    def warm_up(self, q_start: np.ndarray, q_goal: np.ndarray) -> None:
+        """Build the PRM roadmap now (scene set-up) instead of on the first PRM query."""
+        if self._prm is None:
+            self._prm_planner(self._pdef(q_start, [q_goal]))
+
+    @property
+    def roadmap_size(self) -> int:
+        return 0 if self._prm is None else int(self._prm.milestoneCount())
+
+    # ------------------------------------------------------------------ queries
+    def start(self, q_start: np.ndarray, goals: Sequence[np.ndarray], algorithm: str | None = None,
+              budget_s: float | None = None) -> "PlanningJob":
+        algorithm = algorithm or self.config.algorithm
+        if algorithm not in ALGORITHMS:
+            raise PlanningError(f"unknown planner {algorithm!r}; expected one of {ALGORITHMS}")
+        q_start = np.asarray(q_start, float)
+        goals = [np.asarray(g, float) for g in goals]
+        for q in (q_start, *goals):
+            if q.shape != (self.dof,):
+                raise PlanningError(f"configurations must have shape ({self.dof},), got {q.shape}")
+        if not goals:
+            raise PlanningError("at least one goal configuration is needed")
+        return PlanningJob(self, q_start, goals, algorithm,
+                           self.config.time_budget_s if budget_s is None else budget_s)
+
+    def plan(self, q_start: np.ndarray, goals: Sequence[np.ndarray], algorithm: str | None = None,
+             budget_s: float | None = None) -> PlanResult:
+        """Blocking query (scripts, benchmarks): runs the job's slices back to back."""
+        job = self.start(q_start, goals, algorithm, budget_s)
+        while job.step() is PlanStatus.RUNNING:
+            pass
+        return job.result
+
+
+class PlanningJob:
+    """One query, advanced slice by slice; read :attr:`result` once ``step()`` is not RUNNING."""
+
+    def __init__(self, planner: JointPlanner, q_start: np.ndarray, goals: list[np.ndarray],
+                 algorithm: str, budget_s: float):
+        self._p = planner
+        self.q_start = q_start
+        self.goals = goals
+        self.algorithm = algorithm
+        self.budget_s = budget_s
+        self.planning_s = 0.0
+        self.slices = 0
+        self.fallback = False
+        self.result: PlanResult | None = None
+        self._pdef = None
+        self._planner = None
+        self._started = False
+
+    @property
+    def status(self) -> PlanStatus:
+        return PlanStatus.RUNNING if self.result is None else self.result.status
+
+    def _finish(self, status: PlanStatus, path, reason: str, message: str, simplify_s: float = 0.0):
+        self.result = PlanResult(status, path, reason, message, self.algorithm, self.planning_s,
+                                 simplify_s, self.slices, self.fallback)
+        return status
+
+    def _begin(self, algorithm: str) -> None:
+        p = self._p
+        self._pdef = p._pdef(self.q_start, self.goals)
+        if algorithm == "prm":
+            self._planner = p._prm_planner(self._pdef)
+        else:
+            pl = og.RRTConnect(p._si)
+            if p.config.range > 0:
+                pl.setRange(p.config.range)
+            pl.setProblemDefinition(self._pdef)
+            pl.setup()
+            self._planner = pl
+
+    def step(self) -> PlanStatus:
+        """Spend at most one slice of planner time; returns the job's status afterwards."""
+        if self.result is not None:
+            return self.result.status
+        p = self._p
+        if not self._started:
+            self._started = True
+            t0 = time.perf_counter()
+            try:
+                status = self._initial_checks()
+            finally:
+                self.planning_s += time.perf_counter() - t0
+            if status is not None:
+                self.result = dataclasses.replace(self.result, planning_s=self.planning_s)
+                return status
+        return self._solve_slice()
+
+    def _initial_checks(self) -> PlanStatus | None:
+        """Start and goal validity, then the straight joint-space line (often free)."""
+        p = self._p
+        if not p.is_valid(self.q_start):
+            return self._finish(PlanStatus.FAILED, None, "collision", "start configuration is in collision")
+        self.goals = [g for g in self.goals if p.is_valid(g)]
+        if not self.goals:
+            return self._finish(PlanStatus.FAILED, None, "collision", "every goal configuration is in collision")
+        if p.path_is_valid(np.array([self.q_start, self.goals[0]])):  # straight line is free
+            return self._finish(PlanStatus.SOLVED, densify(np.array([self.q_start, self.goals[0]]),
+                                                           p.config.densify_step), "",
+                                "straight line in joint space")
+        self._begin(self.algorithm)
+        return None
+
+    def _solve_slice(self) -> PlanStatus:
+        p = self._p
+        remaining = self.budget_s - self.planning_s
+        if remaining <= 0:
+            return self._finish(PlanStatus.FAILED, None, "no_plan",
+                                f"no path within {self.budget_s:.3f} s of planning ({self.algorithm})")
+        t0 = time.perf_counter()
+        self._planner.solve(min(p.config.slice_s, remaining))
+        self.planning_s += time.perf_counter() - t0
+        self.slices += 1
+        if not self._pdef.hasExactSolution():
+            return PlanStatus.RUNNING
+        return self._postprocess()
+
+    def _postprocess(self) -> PlanStatus:
+        p = self._p
+        t0 = time.perf_counter()
+        path = self._pdef.getSolutionPath()
+        og.PathSimplifier(p._si).simplify(path, p.config.simplify_budget_s)
+        Q = np.array([s[0:p.dof] for s in path.getStates()])
+        Q = densify(Q, p.config.densify_step)
+        ok = p.path_is_valid(Q)
+        simplify_s = time.perf_counter() - t0
+        if ok:
+            return self._finish(PlanStatus.SOLVED, Q, "", f"{len(Q)} waypoints", simplify_s)
+        if self.algorithm == "prm" and not self.fallback:
+            log.info("PRM path failed the dense re-check (stale roadmap edge); RRTConnect takes over")
+            self.fallback = True
+            self.planning_s += simplify_s
+            self._begin("rrtconnect")
+            return PlanStatus.RUNNING
+        return self._finish(PlanStatus.FAILED, None, "no_plan",
+                            "the path failed the dense collision re-check", simplify_s)
+
+
+__all__ = ["JointPlanner", "PlanningJob", "PlannerConfig", "PlanResult", "PlanStatus",
+           "PlanningError", "densify", "ALGORITHMS"]
