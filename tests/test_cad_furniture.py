@@ -60,7 +60,10 @@ def test_leg_sites(leg):
 @pytest.mark.parametrize("clearance", [0.5, 1.0])
 @pytest.mark.parametrize(
     "base, leg_section",
-    [(furniture.beam_base, rectangle(30.0, 30.0)), (furniture.stool_base, circle(15.0, 32))],
+    [
+        (furniture.beam_base, rectangle(30.0, 30.0)),
+        (furniture.stool_base, circle(15.0, furniture.ROUND_LEG_SEGMENTS)),
+    ],
 )
 def test_socket_clearance_is_exact(base, leg_section, clearance):
     part = base(clearance_mm=clearance)

@@ -39,6 +39,9 @@ _PYBULLET_DATA = "pybullet_data:"
 #: Rolling resistance (m) of parts: plastic on wood is about 1e-4 m. Without it a round peg
 #: lying on the table rocks on its facets for seconds after being dropped.
 ROLLING_FRICTION = 1e-4
+#: Bodies slower than this (m/s, rad/s) for Bullet's deactivation time (2 s) go to sleep; a
+#: contact with an active body (the hand, another part) wakes them.
+SLEEP_THRESHOLD = 0.005
 
 
 @dataclass(frozen=True)
@@ -181,6 +184,10 @@ class PyBulletBackend:
                   collisionMargin=self.workcell.physics.collision_margin)
         if diag is not None:
             kw["localInertiaDiagonal"] = list(np.asarray(diag, float))
+            # Resting parts sleep until something touches them: a part standing on its
+            # 35-piece socket side otherwise costs ~0.17 ms of narrow-phase per physics step.
+            kw["activationState"] = p.ACTIVATION_STATE_ENABLE_SLEEPING
+            kw["sleepThreshold"] = SLEEP_THRESHOLD
         p.changeDynamics(uid, -1, physicsClientId=cid, **kw)
         self._register(name, uid, inertial, fixed)
         self.reset_body_pose(name, pose)  # get/reset work on the inertial frame: be exact

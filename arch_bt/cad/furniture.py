@@ -155,7 +155,14 @@ def _square_leg_section(side_mm: float) -> Polygon:
     return rectangle(side_mm, side_mm)
 
 
-def _round_leg_section(diameter_mm: float, segments: int = 32) -> Polygon:
+#: Facets of the round stool legs and their sockets. A convex piece can touch only one facet of a
+#: hole, so a socket costs at least this many collision pieces, and every piece in contact costs
+#: narrow-phase time. 16 facets keep a Stool scene fast; with 1 mm clearance a 16-gon leg still
+#: fits its socket at any rotation (vertex radius 15 mm < socket apothem 15.7 mm).
+ROUND_LEG_SEGMENTS = 16
+
+
+def _round_leg_section(diameter_mm: float, segments: int = ROUND_LEG_SEGMENTS) -> Polygon:
     _positive(leg_diameter_mm=diameter_mm)
     return circle(diameter_mm / 2, segments)
 
