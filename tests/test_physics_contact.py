@@ -132,5 +132,7 @@ def test_parts_dropped_in_the_grasp_region_come_to_rest_inside_it(tname):
             assert np.linalg.norm(scene.backend.body_velocity(name)) < 5e-3, f"{name} still moving"
             moved = np.linalg.norm(pose.p[:2] - scene.placements[name].pose.p[:2])
             assert moved < 0.01, f"{name} slid {moved * 1000:.1f} mm while settling"
+            turned = np.degrees(pose.distance_to(scene.placements[name].pose)[1])
+            assert turned < 3.0, f"{name} ({scene.placements[name].orientation}) turned {turned:.1f} deg"
     finally:
         scene.close()
