@@ -114,9 +114,158 @@ TASK_COMMANDS: dict[str, Command] = {
                       _task_render_args, _task_render),
 }
 
+
+# --- tree / trace (the tree engine) ------------------------------------------------------------
+def default_skill_registry():
+    """Every shipped primitive: the motion library (MOVE/GRASP/PLACE/REORIENT) and INSERT.
+    A library that is not installed is left out with a warning (validation then names the
+    skills it misses)."""
+    import importlib
+    import logging
+
+    from arch_bt.skill import SkillRegistry
+
+    reg = SkillRegistry()
+    for module, fn in (("skills.motion_library", "register_motion_skills"),
+                       ("skills.insert.skill", "register_insert_skill")):
+        try:
+            register = getattr(importlib.import_module(module), fn)
+        except (ImportError, AttributeError) as e:
+            logging.getLogger(__name__).warning("skills from %s unavailable: %s", module, e)
+            continue
+        register(reg)
+    return reg
+
+
+def _engine(task_path: Path | None):
+    from arch_bt.engine import Engine
+    from arch_bt.tasks import load_task
+
+    engine = Engine(default_skill_registry())
+    task = load_task(task_path) if task_path is not None else None
+    return engine, task
+
+
+def _tree_file_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", type=Path, help="tree file (schema arch-bt/tree/1)")
+    p.add_argument("--task", type=Path, default=None,
+                   help="task file to check against (default: the tree file's `task:`)")
+
+
+def _tree_validate(args: argparse.Namespace) -> int:
+    engine, task = _engine(args.task)
+    tree = engine.load(args.file, task=task)
+    t = tree.task
+    print(f"{args.file}: ok (tree {tree.name!r}, {tree.count()} nodes as written"
+          f"{', task ' + repr(t.name) if t is not None else ''}"
+          f"{', includes ' + ', '.join(Path(i).name for i in tree.includes) if tree.includes else ''})")
+    return EXIT_OK
+
+
+def _tree_show_args(p: argparse.ArgumentParser) -> None:
+    _tree_file_args(p)
+    p.add_argument("--graph", type=Path, default=None,
+                   help="also write the tree as Graphviz: .dot, or .svg/.png (needs graphviz)")
+
+
+def _tree_show(args: argparse.Namespace) -> int:
+    from arch_bt.engine.report import dot_from_nodes, tree_nodes, tree_text, write_graph
+
+    engine, task = _engine(args.task)
+    tree = engine.load(args.file, task=task)
+    built = engine.build(tree)
+    print(f"tree {tree.name}  ({tree.file}){'  task ' + tree.task.name if tree.task else ''}")
+    if tree.description:
+        print(f"  {tree.description}")
+    print(f"{len(built)} nodes once for_each is expanded:")
+    print(tree_text(built))
+    if args.graph is not None:
+        out = write_graph(dot_from_nodes(tree_nodes(built), title=tree.name), args.graph)
+        print(f"wrote {out}")
+    built.shutdown()
+    return EXIT_OK
+
+
+def _tree_schema_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=None, help="write to this file instead of stdout")
+
+
+def _tree_schema(args: argparse.Namespace) -> int:
+    import json
+
+    from arch_bt.engine import default_node_registry
+
+    text = json.dumps(default_node_registry().json_schema(), indent=2)
+    if args.out is None:
+        print(text)
+    else:
+        args.out.write_text(text + "\n")
+        print(f"wrote {args.out}")
+    return EXIT_OK
+
+
+def _trace_file_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", type=Path, help="episode trace (JSONL, schema arch-bt/trace/1)")
+
+
+def _trace_show_args(p: argparse.ArgumentParser) -> None:
+    _trace_file_arg(p)
+    p.add_argument("--graph", type=Path, default=None,
+                   help="also write the tree coloured by final status: .dot or .svg/.png")
+
+
+def _trace_show(args: argparse.Namespace) -> int:
+    from arch_bt.engine import read_trace
+    from arch_bt.engine.report import dot_from_nodes, node_stats, show, write_graph
+
+    trace = read_trace(args.file)
+    print(show(trace))
+    if args.graph is not None:
+        out = write_graph(dot_from_nodes(trace.header.get("nodes", []), node_stats(trace),
+                                         title=str(trace.header.get("tree_name"))), args.graph)
+        print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _trace_summary_args(p: argparse.ArgumentParser) -> None:
+    _trace_file_arg(p)
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def _trace_summary(args: argparse.Namespace) -> int:
+    import json
+
+    from arch_bt.engine import read_trace
+    from arch_bt.engine.report import format_summary, summary
+
+    s = summary(read_trace(args.file))
+    print(json.dumps(s, indent=2) if args.json else format_summary(s))
+    return EXIT_OK
+
+
+TREE_COMMANDS: dict[str, Command] = {
+    "validate": Command("check a tree file (and its subtrees) against the node, skill and "
+                        "condition registries and its task; exit 2 listing every problem",
+                        _tree_file_args, _tree_validate),
+    "show": Command("print the tree as built (for_each expanded); optionally write Graphviz",
+                    _tree_show_args, _tree_show),
+    "schema": Command("print the JSON Schema of tree files, generated from the node registry",
+                      _tree_schema_args, _tree_schema),
+}
+
+TRACE_COMMANDS: dict[str, Command] = {
+    "show": Command("the tree with final statuses and counts, the primitive timeline, the "
+                    "arbiter decisions and the failures with reasons", _trace_show_args,
+                    _trace_show),
+    "summary": Command("one episode in a few lines (or --json)", _trace_summary_args,
+                       _trace_summary),
+}
+
 #: group -> (help, commands)
 COMMANDS: dict[str, tuple[str, dict[str, Command]]] = {
     "task": ("task files", TASK_COMMANDS),
+    "tree": ("behaviour-tree files", TREE_COMMANDS),
+    "trace": ("episode traces", TRACE_COMMANDS),
 }
 
 

@@ -1,0 +1,322 @@
+"""The arbiter: a selector that asks a policy which child to run, with which parameters.
+
+Each decision the arbiter
+
+1. builds the *options*: one per child and per value of the child's arguments (an arbiter
+   declares ``args: {part: pending_parts}``; a child that references ``{part}`` becomes one
+   option per pending part), each with its feasibility from the preconditions of the child's
+   first primitive;
+2. asks its policy ``decide(observation, options, history) -> Decision(choice, params, scores)``;
+3. writes the chosen arguments to the tree's blackboard and runs the chosen child.
+
+When the child succeeds the arbiter succeeds, unless it has an ``until`` condition: then it
+decides again until the condition holds. When the child fails, the arbiter decides again (a
+recovery is a visible decision in the trace), within ``max_failures`` failures and
+``max_decisions`` decisions in one activation. Every decision goes to the event bus, hence the
+trace: the observation summary, every option with its feasibility, the scores, the choice.
+
+The trained DiT plugs in as one more :class:`ArbiterPolicy`; nothing here changes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import py_trees
+from py_trees import common
+
+from arch_bt.engine.nodes import ConditionLeaf, PrimitiveLeaf, Runtime
+from arch_bt.engine.refs import interpolate
+from arch_bt.geometry import Pose
+from arch_bt.skill import Violation
+
+Status = common.Status
+log = logging.getLogger(__name__)
+
+
+# --- the policy interface -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Option:
+    """One thing the arbiter could do: child ``child`` with arguments ``args``."""
+
+    key: str  # unique within the decision, e.g. "insert[part=leg_1]"
+    child: str  # the child's name
+    index: int  # the child's position among the arbiter's children
+    skill: str | None  # the child's first primitive (None for a child without one)
+    args: Mapping[str, str]  # arbiter arguments this option binds
+    params: Mapping[str, Any]  # resolved parameters of the first primitive (for policies)
+    feasible: bool
+    violations: tuple[Violation, ...] = ()
+
+    @property
+    def part(self) -> str | None:
+        p = self.args.get("part", self.params.get("part"))
+        return p if isinstance(p, str) else None
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A policy's answer. ``choice`` is an option key, or None to give up (``reason`` says why).
+    ``params`` may override the chosen option's arguments; ``scores`` are per option key."""
+
+    choice: str | None
+    params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    scores: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    reason: str = ""
+
+    @staticmethod
+    def give_up(reason: str, scores: Mapping[str, float] | None = None) -> "Decision":
+        return Decision(None, MappingProxyType({}), MappingProxyType(dict(scores or {})), reason)
+
+
+@dataclass(frozen=True)
+class DecisionRecord:
+    """What the policy chose and how it went (``outcome`` is None while it runs)."""
+
+    index: int
+    tick: int
+    arbiter: str
+    choice: str | None
+    skill: str | None
+    args: Mapping[str, Any]
+    outcome: str | None = None  # "success" | "failure" | "halted"
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a policy sees: the robot's state and the world model's (estimated) part poses."""
+
+    tick: int
+    time: float
+    ee_pose: Pose
+    gripper_width: float
+    wrench: np.ndarray  # (6,)
+    held: str | None
+    done: frozenset[str]
+    parts: Mapping[str, Pose]  # estimated poses of the task's movable parts
+    trigger: str  # "start" | "after_success" | "after_failure"
+    last_failure: str = ""  # reason of the failure that triggered this decision
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "trigger": self.trigger, "last_failure": self.last_failure,
+            "held": self.held, "done": sorted(self.done),
+            "gripper_width": round(self.gripper_width, 5),
+            "ee": [round(x, 4) for x in self.ee_pose.position],
+            "fz": round(float(self.wrench[2]), 2),
+        }
+
+
+@runtime_checkable
+class ArbiterPolicy(Protocol):
+    """Oracle, scripted, random, keyboard and the learned DiT all implement this."""
+
+    name: str
+
+    def decide(self, observation: Observation, options: Sequence[Option],
+               history: Sequence[DecisionRecord]) -> Decision: ...
+
+
+def observe(ctx: Any, trigger: str, last_failure: str = "") -> Observation:
+    be, world = ctx.backend, ctx.world
+    parts = {p: world.part_pose(p) for p in ctx.task.movable_parts}
+    return Observation(ctx.clock.tick, ctx.clock.time, be.ee_pose(), float(be.gripper_width()),
+                       np.asarray(be.wrench(), float), world.state.held,
+                       frozenset(world.state.done), MappingProxyType(parts), trigger, last_failure)
+
+
+# --- the node -----------------------------------------------------------------------------------
+class Arbiter(py_trees.composites.Composite):
+    def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour], runtime: Runtime,
+                 args: Mapping[str, str], arg_keys: Mapping[str, str],
+                 child_args: Sequence[tuple[str, ...]], until: ConditionLeaf | None = None,
+                 max_decisions: int = 20, max_failures: int = 5, policy_slot: str = "default"):
+        super().__init__(name=name, children=children)
+        self.runtime, self.args, self.arg_keys = runtime, dict(args), dict(arg_keys)
+        self.child_args = [tuple(a) for a in child_args]  # arbiter args each child references
+        self.until, self.max_decisions, self.max_failures = until, max_decisions, max_failures
+        self.policy_slot = policy_slot
+        self.policy: ArbiterPolicy | None = None
+        self.history: list[DecisionRecord] = []  # this arbiter, whole episode
+        self._bb = None
+        if arg_keys:
+            self._bb = runtime.client(f"{runtime.namespace}/arbiter/{id(self)}")
+            for k in arg_keys.values():
+                self._bb.register_key(k, access=common.Access.WRITE)
+        self._entry = [_first_primitive(c) for c in children]
+        self._decisions = 0
+        self._failures = 0
+        self._trigger = ("start", "")
+
+    # --- options --------------------------------------------------------------------------------
+    def _domain(self, domain: str) -> list[str]:
+        ctx = self.runtime.require()
+        done = set(ctx.world.state.done)
+        parts = list(ctx.task.order)
+        if domain == "movable_parts":
+            return parts
+        pending = [p for p in parts if p not in done]
+        if domain == "pending_parts":
+            return pending
+        return [p for p in pending if all(q in done for q in ctx.task.prerequisites(p))]
+
+    def options(self) -> list[Option]:
+        out = []
+        for i, child in enumerate(self.children):
+            names = self.child_args[i]
+            domains = [self._domain(self.args[a]) for a in names]
+            for values in itertools.product(*domains):
+                binding = dict(zip(names, values))
+                key = interpolate(child.name, binding)
+                if binding and key == child.name:
+                    key += "[" + ",".join(f"{k}={v}" for k, v in binding.items()) + "]"
+                entry = self._entry[i]
+                params: dict[str, Any] = {}
+                violations: list[Violation] = []
+                if entry is not None:
+                    violations = entry.feasibility(binding)
+                    try:
+                        params = entry.resolved(binding)
+                    except Exception:  # noqa: BLE001 - feasibility already says why
+                        params = {}
+                out.append(Option(key, child.name, i, entry.skill_name if entry else None,
+                                  MappingProxyType(binding), MappingProxyType(params),
+                                  not violations, tuple(violations)))
+        return out
+
+    # --- ticking --------------------------------------------------------------------------------
+    def initialise(self) -> None:
+        self.current_child = None
+        self._decisions = 0
+        self._failures = 0
+        self._trigger = ("start", "")
+        self.feedback_message = ""
+
+    def _fail(self, reason: str):
+        self.feedback_message = reason
+        self.stop(Status.FAILURE)
+
+    def _decide(self) -> bool:
+        """Pick and bind the next child; False when the arbiter is finished (status set)."""
+        ctx = self.runtime.require()
+        trigger, last_failure = self._trigger
+        if self.until is not None:
+            ok, msg = self.until.evaluate()
+            if ok:
+                self.feedback_message = f"until: {msg}"
+                self.stop(Status.SUCCESS)
+                return False
+        if self._decisions >= self.max_decisions:
+            self._fail(f"decision_budget: {self.max_decisions} decisions without success")
+            return False
+        if self.policy is None:
+            self._fail("no_policy: no policy bound to arbiter slot " + repr(self.policy_slot))
+            return False
+        options = self.options()
+        obs = observe(ctx, trigger, last_failure)
+        try:
+            decision = self.policy.decide(obs, options, tuple(self.history))
+        except Exception as e:  # noqa: BLE001 - a policy bug ends this arbiter, not the suite
+            log.exception("policy %s raised", getattr(self.policy, "name", "?"))
+            decision = Decision.give_up(f"policy_error: {type(e).__name__}: {e}")
+        self._decisions += 1
+        chosen = next((o for o in options if o.key == decision.choice), None)
+        args = dict(chosen.args) if chosen else {}
+        problem = ""
+        if decision.choice is not None and chosen is None:
+            problem = f"invalid_decision: {decision.choice!r} is not an option"
+        elif chosen is not None:
+            for k, v in decision.params.items():
+                if k not in chosen.args:
+                    problem = f"invalid_decision: {chosen.key} takes no argument {k!r}"
+                elif v not in self._domain(self.args[k]):
+                    problem = f"invalid_decision: {v!r} is not in the domain of {k!r}"
+                else:
+                    args[k] = v
+        ctx.events.emit(
+            "decision", self, index=len(self.history), policy=getattr(self.policy, "name", "?"),
+            trigger=trigger, last_failure=last_failure, observation=obs.summary(),
+            options=[{"key": o.key, "skill": o.skill, "feasible": o.feasible,
+                      "violations": [v.reason for v in o.violations]} for o in options],
+            scores={k: round(float(s), 4) for k, s in decision.scores.items()},
+            choice=decision.choice, params=dict(args), reason=decision.reason or problem)
+        if decision.choice is None:
+            self._fail(f"policy_gave_up: {decision.reason or 'no reason given'}")
+            return False
+        if problem:
+            self._fail(problem)
+            return False
+        assert chosen is not None
+        for k, v in args.items():
+            self._bb.set(self.arg_keys[k], v)  # type: ignore[union-attr]
+        self.history.append(DecisionRecord(len(self.history), ctx.clock.tick, self.name,
+                                           chosen.key, chosen.skill, MappingProxyType(args)))
+        child = self.children[chosen.index]
+        if child.status != Status.INVALID:
+            child.stop(Status.INVALID)
+        self.current_child = child
+        return True
+
+    def _close_record(self, outcome: str, reason: str) -> None:
+        rec = self.history[-1]
+        self.history[-1] = DecisionRecord(rec.index, rec.tick, rec.arbiter, rec.choice, rec.skill,
+                                          rec.args, outcome, reason)
+        self.runtime.require().events.emit("option_end", self, index=rec.index, choice=rec.choice,
+                                           outcome=outcome, reason=reason)
+
+    def tick(self):  # type: ignore[override]
+        if self.status != Status.RUNNING:
+            self.initialise()
+        while True:
+            if self.current_child is None and not self._decide():
+                yield self
+                return
+            child = self.current_child
+            for node in child.tick():
+                yield node
+            if child.status == Status.RUNNING:
+                self.status = Status.RUNNING
+                self.feedback_message = f"running {self.history[-1].choice}"
+                yield self
+                return
+            reason = "" if child.status == Status.SUCCESS else (child.feedback_message or "failed")
+            self._close_record("success" if child.status == Status.SUCCESS else "failure", reason)
+            self.current_child = None
+            if child.status == Status.SUCCESS:
+                if self.until is None:
+                    self.feedback_message = f"{self.history[-1].choice} succeeded"
+                    self.current_child = child
+                    self.stop(Status.SUCCESS)
+                    yield self
+                    return
+                self._trigger = ("after_success", "")
+            else:
+                self._failures += 1
+                if self._failures > self.max_failures:
+                    self._fail(f"too_many_failures: {self._failures} (last: {reason})")
+                    yield self
+                    return
+                self._trigger = ("after_failure", reason)
+
+    def stop(self, new_status: Status = Status.INVALID) -> None:
+        if new_status == Status.INVALID and self.current_child is not None and self.history \
+                and self.history[-1].outcome is None and self.runtime.ctx is not None:
+            self._close_record("halted", "halted by a parent")
+        keep = self.current_child
+        super().stop(new_status)
+        if new_status != Status.INVALID:
+            self.current_child = keep
+
+
+def _first_primitive(node: py_trees.behaviour.Behaviour) -> PrimitiveLeaf | None:
+    for n in node.iterate():
+        if isinstance(n, PrimitiveLeaf):
+            return n
+    return None

@@ -1,0 +1,308 @@
+"""Arbiter policies behind one interface (:class:`~arch_bt.engine.arbiter.ArbiterPolicy`).
+
+* ``oracle``: a scripted expert with privileged state (true poses and contacts from the
+  backend) and task knowledge; it recovers from failures by looking at what really happened.
+  The paper's Human Oracle upper bound.
+* ``scripted``: the fixed order of the task file (parts in dependency order, each part's
+  shortest primitive path for its observed spawn orientation); repeats a failed step.
+* ``random``: a seeded uniform choice among the feasible options (sanity baseline).
+* ``keyboard``: a person picks primitive and part at the terminal (ARCH's demonstration
+  interface); reads from any text stream, so it is testable with a fake stdin.
+
+Make one with :func:`make_policy` (an explicit registry; an unknown name lists the known ones).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import IO, Any
+
+import numpy as np
+
+from arch_bt.engine.arbiter import Decision, DecisionRecord, Observation, Option
+from arch_bt.engine.conditions import insertion_error
+from arch_bt.errors import ArchError
+
+log = logging.getLogger(__name__)
+
+
+class PolicyError(ArchError):
+    """Unknown policy name or bad policy options."""
+
+
+def _scores(options: Sequence[Option], chosen: str | None) -> dict[str, float]:
+    feas = [o for o in options if o.feasible and o.key != chosen]
+    rest = 0.0 if chosen is None else 0.1
+    out = {o.key: (rest / len(feas) if feas else 0.0) if o.feasible else 0.0 for o in options}
+    if chosen is not None:
+        out[chosen] = 1.0 - rest if feas else 1.0
+    return out
+
+
+def _upright(pose: Any, cos_min: float = 0.9) -> bool:
+    return float(pose.rotation[2, 2]) >= cos_min
+
+
+def _pick(options: Sequence[Option], skill: str, part: str | None,
+          feasible_only: bool = True) -> Option | None:
+    for o in options:
+        if o.skill == skill and (part is None or o.part == part) and (o.feasible or
+                                                                      not feasible_only):
+            return o
+    return None
+
+
+# --- oracle -------------------------------------------------------------------------------------
+class _TruePoses:
+    """A world view on the backend's true poses (the oracle's privilege)."""
+
+    def __init__(self, backend: Any):
+        self._be = backend
+
+    def part_pose(self, name: str) -> Any:
+        return self._be.body_pose(name)
+
+
+class OraclePolicy:
+    """Privileged scripted expert. Each decision it looks at the *true* state:
+
+    1. a part that is truly in place but still booked as held, or held while inserted, is
+       released (RELEASE if the tree offers it);
+    2. the target is the part in the hand, else the first part in task order that is not truly
+       inserted and whose prerequisites truly are;
+    3. held and upright -> INSERT (after ``insert_retries`` failed inserts of it in a row:
+       PLACE it and regrasp); held and not upright -> REORIENT; not held -> GRASP, first
+       PLACE-ing anything else the bookkeeping says is held.
+
+    It only chooses feasible options; when nothing it wants is feasible it gives up with the
+    reasons, which ends the arbiter with a FAILURE instead of looping."""
+
+    name = "oracle"
+
+    def __init__(self, ctx: Any, insert_retries: int = 2):
+        self.ctx, self.insert_retries = ctx, insert_retries
+        self._true = _TruePoses(ctx.backend)
+
+    def _held_truly(self, part: str) -> bool:
+        be = self.ctx.backend
+        contacts = be.contacts(part, "robot")
+        fingers = set(getattr(be, "finger_links", lambda: [])())
+        links = {c.link_b for c in contacts}
+        if fingers:
+            return len(fingers & links) == len(fingers)
+        return bool(contacts)
+
+    def _inserted_truly(self, part: str) -> bool:
+        task = self.ctx.task
+        return insertion_error(task, self._true, part).within(task.part(part).tolerances)
+
+    def decide(self, observation: Observation, options: Sequence[Option],
+               history: Sequence[DecisionRecord]) -> Decision:
+        task = self.ctx.task
+        parts_here = [p for p in task.order if any(o.part == p for o in options)]
+        inserted = {p for p in task.movable_parts if self._inserted_truly(p)}
+        held = next((p for p in parts_here if self._held_truly(p)), None)
+        booked = observation.held
+
+        def choose(o: Option | None, why: str) -> Decision | None:
+            if o is None:
+                return None
+            return Decision(o.key, {}, _scores(options, o.key), why)
+
+        # 1. release what is already in place
+        for p in [held, booked]:
+            if p is not None and p in inserted:
+                d = choose(_pick(options, "RELEASE", p) or _pick(options, "RELEASE", None),
+                           f"{p} is in place: release it")
+                if d:
+                    return d
+        # 2. the target
+        ready = [p for p in parts_here if p not in inserted
+                 and all(q in inserted or q in observation.done for q in task.prerequisites(p))]
+        target = held if held is not None and held not in inserted else (ready[0] if ready
+                                                                         else None)
+        if target is None:
+            pending = [p for p in parts_here if p not in inserted]
+            return Decision.give_up("nothing to do: " + (
+                f"blocked: {', '.join(pending)}" if pending else "all parts in place"),
+                _scores(options, None))
+        # 3. the next primitive for the target
+        fails_in_row = 0
+        for rec in reversed(history):
+            if rec.skill == "INSERT" and rec.args.get("part", target) == target \
+                    and rec.outcome == "failure":
+                fails_in_row += 1
+            elif rec.outcome is not None:
+                break
+        wants: list[tuple[str, str | None, str]] = []
+        if held == target:
+            if _upright(self._true.part_pose(target)):
+                if fails_in_row >= self.insert_retries:
+                    wants.append(("PLACE", target, f"{fails_in_row} inserts failed: put down, "
+                                                   "regrasp"))
+                wants.append(("INSERT", target, f"holding {target} upright"))
+            else:
+                wants.append(("REORIENT", target, f"holding {target} on its side"))
+                wants.append(("PLACE", target, f"cannot reorient {target}: put it down"))
+        else:
+            if booked is not None and booked != target:
+                wants.append(("PLACE", booked, f"booked as holding {booked}"))
+            wants.append(("GRASP", target, f"{target} is the next part"))
+        for skill, part, why in wants:
+            d = choose(_pick(options, skill, part), why)
+            if d:
+                return d
+        blocked = [f"{o.key}: {', '.join(v.reason for v in o.violations)}" for o in options
+                   if o.part == target and not o.feasible]
+        return Decision.give_up(f"no feasible option for {target} "
+                                f"(wanted {', '.join(w[0] for w in wants)}); "
+                                + "; ".join(blocked), _scores(options, None))
+
+
+# --- scripted -----------------------------------------------------------------------------------
+class ScriptedPolicy:
+    """The task file's fixed order: parts in ``task.order``, each part's shortest path for the
+    orientation it is observed in at the first decision. Step ``k`` is taken after ``k``
+    successes; a failed step is simply repeated (no recovery reasoning)."""
+
+    name = "scripted"
+
+    def __init__(self, task: Any):
+        self.task = task
+        self._plan: list[tuple[str, str]] | None = None
+
+    def _make_plan(self, obs: Observation, options: Sequence[Option]) -> list[tuple[str, str]]:
+        plan = []
+        for p in self.task.order:
+            if not any(o.part == p for o in options) or p in obs.done:
+                continue
+            orients = self.task.part(p).orientations
+            o = "upright" if _upright(obs.parts[p], 0.7) else "side"
+            if o not in orients:
+                o = orients[0]
+            plan += [(s, p) for s in self.task.shortest_path(p, o)]
+        return plan
+
+    def decide(self, observation: Observation, options: Sequence[Option],
+               history: Sequence[DecisionRecord]) -> Decision:
+        if self._plan is None:
+            self._plan = self._make_plan(observation, options)
+        k = sum(1 for r in history if r.outcome == "success")
+        if k >= len(self._plan):
+            return Decision.give_up("plan complete", _scores(options, None))
+        skill, part = self._plan[k]
+        o = _pick(options, skill, part) or _pick(options, skill, part, feasible_only=False)
+        if o is None:
+            return Decision.give_up(f"plan step {k} {skill}({part}) is not an option here",
+                                    _scores(options, None))
+        return Decision(o.key, {}, _scores(options, o.key), f"step {k + 1}/{len(self._plan)}")
+
+
+# --- random -------------------------------------------------------------------------------------
+class RandomPolicy:
+    name = "random"
+
+    def __init__(self, seed: int = 0):
+        self.rng = np.random.default_rng(seed)
+
+    def decide(self, observation: Observation, options: Sequence[Option],
+               history: Sequence[DecisionRecord]) -> Decision:
+        pool = [o for o in options if o.feasible] or list(options)
+        if not pool:
+            return Decision.give_up("no options")
+        o = pool[int(self.rng.integers(len(pool)))]
+        return Decision(o.key, {}, {x.key: (1.0 / len(pool) if x in pool else 0.0)
+                                    for x in options}, "uniform")
+
+
+# --- keyboard -----------------------------------------------------------------------------------
+class KeyboardPolicy:
+    """A person chooses: type the option's number, or ``SKILL part`` (e.g. ``grasp leg_1``), or
+    ``q`` to stop. Infeasible options may be chosen (a demonstrator's mistake, then recovery,
+    is exactly the data ARCH wants) but are flagged."""
+
+    name = "keyboard"
+
+    def __init__(self, stdin: IO[str] | None = None, stdout: IO[str] | None = None,
+                 max_prompts: int = 20):
+        self.stdin, self.stdout = stdin or sys.stdin, stdout or sys.stdout
+        self.max_prompts = max_prompts
+
+    def _say(self, text: str) -> None:
+        self.stdout.write(text + "\n")
+        self.stdout.flush()
+
+    def decide(self, observation: Observation, options: Sequence[Option],
+               history: Sequence[DecisionRecord]) -> Decision:
+        s = observation.summary()
+        self._say(f"t={observation.time:.2f}s  held={s['held']}  done={s['done']}  "
+                  f"({observation.trigger}{': ' + observation.last_failure if observation.last_failure else ''})")
+        for i, o in enumerate(options, 1):
+            flag = "" if o.feasible else "  [infeasible: " + ", ".join(
+                v.reason for v in o.violations) + "]"
+            self._say(f"  {i:2d}) {o.key}{flag}")
+        for _ in range(self.max_prompts):
+            self.stdout.write("choose a number, 'SKILL part', or q: ")
+            self.stdout.flush()
+            line = self.stdin.readline()
+            if not line:
+                return Decision.give_up("operator_quit: end of input")
+            text = line.strip()
+            if text.lower() in ("q", "quit", "exit"):
+                return Decision.give_up("operator_quit")
+            o = self._parse(text, options)
+            if o is None:
+                self._say(f"  not an option: {text!r}")
+                continue
+            if not o.feasible:
+                self._say(f"  note: {o.key} is infeasible; running it anyway")
+            return Decision(o.key, {}, {x.key: float(x.key == o.key) for x in options},
+                            "operator")
+        return Decision.give_up("operator_quit: too many invalid inputs")
+
+    @staticmethod
+    def _parse(text: str, options: Sequence[Option]) -> Option | None:
+        if text.isdigit():
+            i = int(text)
+            return options[i - 1] if 1 <= i <= len(options) else None
+        words = text.split()
+        if not words:
+            return None
+        skill = words[0].upper()
+        part = words[1] if len(words) > 1 else None
+        for o in options:
+            if (o.skill == skill or o.child.upper() == skill) and (part is None or
+                                                                  o.part == part):
+                return o
+        return None
+
+
+# --- registry -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PolicyFactory:
+    doc: str
+    make: Callable[..., Any]
+
+
+POLICIES: dict[str, PolicyFactory] = {
+    "oracle": PolicyFactory("privileged scripted expert (upper bound)",
+                            lambda ctx, seed=0, **kw: OraclePolicy(ctx, **kw)),
+    "scripted": PolicyFactory("fixed order from the task file",
+                              lambda ctx, seed=0, **kw: ScriptedPolicy(ctx.task, **kw)),
+    "random": PolicyFactory("seeded uniform choice among feasible options",
+                            lambda ctx, seed=0, **kw: RandomPolicy(seed, **kw)),
+    "keyboard": PolicyFactory("a person chooses at the terminal",
+                              lambda ctx, seed=0, **kw: KeyboardPolicy(**kw)),
+}
+
+
+def make_policy(name: str, ctx: Any, seed: int = 0, **options: Any) -> Any:
+    try:
+        factory = POLICIES[name]
+    except KeyError:
+        raise PolicyError(f"unknown policy {name!r}; expected one of: "
+                          f"{', '.join(sorted(POLICIES))}") from None
+    return factory.make(ctx, seed=seed, **options)

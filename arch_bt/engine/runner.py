@@ -1,0 +1,167 @@
+"""Run one episode: tick the tree at the control rate, one ``backend.step()`` per tick, until
+the root succeeds or fails or the horizon (default 25,000 ticks = 200 s at 125 Hz) is reached.
+
+An expected failure anywhere ends as a FAILURE with a reason in the result and the trace. An
+unexpected exception in the engine loop is also recorded (reason ``engine_error``) and logged
+with its traceback, so one broken episode does not kill a suite.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from py_trees import common
+
+from arch_bt.engine.arbiter import ArbiterPolicy
+from arch_bt.engine.build import EngineTree
+from arch_bt.engine.context import EngineContext
+from arch_bt.engine.trace import TRACE_SCHEMA, TraceWriter, code_version
+
+log = logging.getLogger(__name__)
+Status = common.Status
+
+DEFAULT_HORIZON = 25_000
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    status: str  # "success" | "failure"
+    reason: str  # "" on success; e.g. "horizon", "engine_error", or the root's feedback
+    ticks: int
+    sim_time: float
+    wall_s: float
+    decisions: int
+    primitives: int
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "success"
+
+
+class Tracer:
+    """Watches the tree after every tick: status transitions of every node, the nodes' events,
+    periodic world snapshots. Hooks in from outside; nodes never write the trace."""
+
+    def __init__(self, writer: TraceWriter | None, tree: EngineTree, ctx: EngineContext,
+                 snapshot_every: int = 125):
+        self.writer, self.tree, self.ctx = writer, tree, ctx
+        self.snapshot_every = snapshot_every
+        self._nodes = [tree.behaviours[i] for i in sorted(tree.behaviours)]
+        self._last = [Status.INVALID] * len(self._nodes)
+        self.counts = {"decision": 0, "primitive_start": 0}
+
+    def header(self, **info: Any) -> None:
+        if self.writer is None:
+            return
+        nodes = [{"id": n.id, "name": n.name, "type": n.type, "parent": n.parent,
+                  "detail": n.detail, "where": n.where} for n in self.tree.info.values()]
+        self.writer.write({"type": "header", "schema": TRACE_SCHEMA, "tree": self.tree.definition.file,
+                           "tree_name": self.tree.definition.name, "task": self.ctx.task.name,
+                           "control_dt": self.ctx.clock.dt, "world": getattr(
+                               self.ctx.world, "source", "?"), "code": code_version(),
+                           "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **info,
+                           "nodes": nodes})
+
+    def after_tick(self) -> None:
+        clock = self.ctx.clock
+        statuses = [b.status for b in self._nodes]
+        w = self.writer
+        if statuses != self._last:
+            for i, (a, b) in enumerate(zip(self._last, statuses)):
+                if a is not b and w is not None:
+                    beh = self._nodes[i]
+                    w.write({"type": "status", "tick": clock.tick, "t": round(clock.time, 4),
+                             "node": i, "from": a.name, "to": b.name,
+                             "msg": beh.feedback_message})
+            self._last = statuses
+        for ev in self.ctx.events.drain():
+            if ev.kind in self.counts:
+                self.counts[ev.kind] += 1
+            if w is not None:
+                w.write({"type": ev.kind, "tick": ev.tick, "t": round(ev.tick * clock.dt, 4),
+                         "node": self.tree.ids.get(id(ev.node)), **ev.data})
+        if w is not None and self.snapshot_every and clock.tick % self.snapshot_every == 0:
+            self.snapshot()
+
+    def snapshot(self) -> None:
+        if self.writer is None:
+            return
+        be, ctx = self.ctx.backend, self.ctx
+        names = [*ctx.task.movable_parts]
+        rec: dict[str, Any] = {"type": "snapshot", "tick": ctx.clock.tick,
+                               "t": round(ctx.clock.time, 4),
+                               "parts": {n: be.body_pose(n) for n in names},
+                               "ee": be.ee_pose(), "wrench": be.wrench(),
+                               "gripper": be.gripper_width(), "held": ctx.world.state.held,
+                               "done": sorted(ctx.world.state.done)}
+        if getattr(ctx.world, "source", "ground_truth") != "ground_truth":
+            rec["estimated"] = {n: ctx.world.part_pose(n) for n in names}
+        self.writer.write(rec)
+
+
+def run_episode(tree: EngineTree, ctx: EngineContext,
+                policies: ArbiterPolicy | Mapping[str, ArbiterPolicy] | None = None, *,
+                horizon: int = DEFAULT_HORIZON, trace: TraceWriter | None = None,
+                snapshot_every: int = 125, **header: Any) -> EpisodeResult:
+    """Bind ``tree`` to ``ctx`` and tick it to the end. ``header`` goes into the trace header
+    (seed, policy name, ...). The tree is shut down (anything running halted) at the end."""
+    tree.bind(ctx, policies)
+    tracer = Tracer(trace, tree, ctx, snapshot_every)
+    if "policy" not in header and policies is not None:
+        header["policy"] = (getattr(policies, "name", "?") if not isinstance(policies, Mapping)
+                            else {k: getattr(p, "name", "?") for k, p in policies.items()})
+    tracer.header(horizon=horizon, **header)
+    root, be, clock = tree.root, ctx.backend, ctx.clock
+    t0 = time.perf_counter()
+    status, reason = "failure", ""
+    try:
+        while True:
+            for _ in root.tick():
+                pass
+            tracer.after_tick()
+            if root.status == Status.SUCCESS:
+                status = "success"
+                break
+            if root.status == Status.FAILURE:
+                reason = root.feedback_message or _deepest_failure(tree)
+                break
+            if clock.tick + 1 >= horizon:
+                reason = f"horizon: still running after {horizon} ticks"
+                root.stop(Status.INVALID)  # halts the running primitive: the arm stops
+                tracer.after_tick()
+                break
+            be.step()
+            clock.tick += 1
+    except Exception as e:  # noqa: BLE001 - recorded, logged, and the suite goes on
+        log.exception("engine loop failed at tick %d", clock.tick)
+        reason = f"engine_error: {type(e).__name__}: {e}"
+        try:
+            if root.status == Status.RUNNING:
+                root.stop(Status.INVALID)
+        except Exception:  # noqa: BLE001
+            log.exception("halting the tree after an engine error failed")
+    finally:
+        tree.shutdown()
+    wall = time.perf_counter() - t0
+    result = EpisodeResult(status, reason, clock.tick + 1, round(clock.time, 4), wall,
+                           tracer.counts["decision"], tracer.counts["primitive_start"])
+    if trace is not None:
+        tracer.snapshot()
+        trace.write({"type": "result", "status": status, "reason": reason, "ticks": result.ticks,
+                     "t": result.sim_time, "wall_s": round(wall, 3),
+                     "decisions": result.decisions, "primitives": result.primitives,
+                     "done": sorted(ctx.world.state.done)})
+    return result
+
+
+def _deepest_failure(tree: EngineTree) -> str:
+    msg = ""
+    for b in tree.root.iterate():
+        if b.status == Status.FAILURE and b.feedback_message:
+            msg = f"{b.name}: {b.feedback_message}"
+            break
+    return msg
