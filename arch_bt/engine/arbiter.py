@@ -20,6 +20,7 @@ The trained DiT plugs in as one more :class:`ArbiterPolicy`; nothing here change
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import logging
 from collections.abc import Mapping, Sequence
@@ -87,6 +88,7 @@ class DecisionRecord:
     args: Mapping[str, Any]
     outcome: str | None = None  # "success" | "failure" | "halted"
     reason: str = ""
+    part: str | None = None  # the part the chosen option concerns, if any
 
 
 @dataclass(frozen=True)
@@ -256,8 +258,10 @@ class Arbiter(py_trees.composites.Composite):
         assert chosen is not None
         for k, v in args.items():
             self._bb.set(self.arg_keys[k], v)  # type: ignore[union-attr]
+        part = args.get("part", chosen.part)
         self.history.append(DecisionRecord(len(self.history), ctx.clock.tick, self.name,
-                                           chosen.key, chosen.skill, MappingProxyType(args)))
+                                           chosen.key, chosen.skill, MappingProxyType(args),
+                                           part=part if isinstance(part, str) else None))
         child = self.children[chosen.index]
         if child.status != Status.INVALID:
             child.stop(Status.INVALID)
@@ -266,8 +270,7 @@ class Arbiter(py_trees.composites.Composite):
 
     def _close_record(self, outcome: str, reason: str) -> None:
         rec = self.history[-1]
-        self.history[-1] = DecisionRecord(rec.index, rec.tick, rec.arbiter, rec.choice, rec.skill,
-                                          rec.args, outcome, reason)
+        self.history[-1] = dataclasses.replace(rec, outcome=outcome, reason=reason)
         self.runtime.require().events.emit("option_end", self, index=rec.index, choice=rec.choice,
                                            outcome=outcome, reason=reason)
 

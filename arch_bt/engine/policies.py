@@ -132,8 +132,7 @@ class OraclePolicy:
         # 3. the next primitive for the target
         fails_in_row = 0
         for rec in reversed(history):
-            if rec.skill == "INSERT" and rec.args.get("part", target) == target \
-                    and rec.outcome == "failure":
+            if rec.skill == "INSERT" and rec.part == target and rec.outcome == "failure":
                 fails_in_row += 1
             elif rec.outcome is not None:
                 break
@@ -165,8 +164,10 @@ class OraclePolicy:
 # --- scripted -----------------------------------------------------------------------------------
 class ScriptedPolicy:
     """The task file's fixed order: parts in ``task.order``, each part's shortest path for the
-    orientation it is observed in at the first decision. Step ``k`` is taken after ``k``
-    successes; a failed step is simply repeated (no recovery reasoning)."""
+    orientation it is observed in at the first decision. An arbiter takes the steps of the
+    parts it offers (all of them for a flat arbiter, one for a per-part arbiter inside
+    ``for_each``); step ``k`` is taken after ``k`` successes of that arbiter; a failed step is
+    simply repeated (no recovery reasoning)."""
 
     name = "scripted"
 
@@ -174,10 +175,10 @@ class ScriptedPolicy:
         self.task = task
         self._plan: list[tuple[str, str]] | None = None
 
-    def _make_plan(self, obs: Observation, options: Sequence[Option]) -> list[tuple[str, str]]:
+    def _make_plan(self, obs: Observation) -> list[tuple[str, str]]:
         plan = []
         for p in self.task.order:
-            if not any(o.part == p for o in options) or p in obs.done:
+            if p in obs.done:
                 continue
             orients = self.task.part(p).orientations
             o = "upright" if _upright(obs.parts[p], 0.7) else "side"
@@ -189,16 +190,18 @@ class ScriptedPolicy:
     def decide(self, observation: Observation, options: Sequence[Option],
                history: Sequence[DecisionRecord]) -> Decision:
         if self._plan is None:
-            self._plan = self._make_plan(observation, options)
-        k = sum(1 for r in history if r.outcome == "success")
-        if k >= len(self._plan):
+            self._plan = self._make_plan(observation)
+        here = {o.part for o in options}
+        plan = [step for step in self._plan if step[1] in here]  # this arbiter's share
+        k = sum(1 for r in history if r.outcome == "success" and r.part in here)
+        if k >= len(plan):
             return Decision.give_up("plan complete", _scores(options, None))
-        skill, part = self._plan[k]
+        skill, part = plan[k]
         o = _pick(options, skill, part) or _pick(options, skill, part, feasible_only=False)
         if o is None:
             return Decision.give_up(f"plan step {k} {skill}({part}) is not an option here",
                                     _scores(options, None))
-        return Decision(o.key, {}, _scores(options, o.key), f"step {k + 1}/{len(self._plan)}")
+        return Decision(o.key, {}, _scores(options, o.key), f"step {k + 1}/{len(plan)}")
 
 
 # --- random -------------------------------------------------------------------------------------

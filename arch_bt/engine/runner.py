@@ -93,13 +93,15 @@ class Tracer:
         be, ctx = self.ctx.backend, self.ctx
         names = [*ctx.task.movable_parts]
         rec: dict[str, Any] = {"type": "snapshot", "tick": ctx.clock.tick,
-                               "t": round(ctx.clock.time, 4),
-                               "parts": {n: be.body_pose(n) for n in names},
-                               "ee": be.ee_pose(), "wrench": be.wrench(),
-                               "gripper": be.gripper_width(), "held": ctx.world.state.held,
-                               "done": sorted(ctx.world.state.done)}
-        if getattr(ctx.world, "source", "ground_truth") != "ground_truth":
-            rec["estimated"] = {n: ctx.world.part_pose(n) for n in names}
+                               "t": round(ctx.clock.time, 4)}
+        try:
+            rec.update(parts={n: be.body_pose(n) for n in names}, ee=be.ee_pose(),
+                       wrench=be.wrench(), gripper=be.gripper_width(),
+                       held=ctx.world.state.held, done=sorted(ctx.world.state.done))
+            if getattr(ctx.world, "source", "ground_truth") != "ground_truth":
+                rec["estimated"] = {n: ctx.world.part_pose(n) for n in names}
+        except Exception as e:  # noqa: BLE001 - a snapshot must never end an episode
+            rec["error"] = f"{type(e).__name__}: {e}"
         self.writer.write(rec)
 
 
@@ -159,9 +161,13 @@ def run_episode(tree: EngineTree, ctx: EngineContext,
 
 
 def _deepest_failure(tree: EngineTree) -> str:
-    msg = ""
-    for b in tree.root.iterate():
-        if b.status == Status.FAILURE and b.feedback_message:
-            msg = f"{b.name}: {b.feedback_message}"
-            break
-    return msg
+    """The reason of the failure that failed the root: follow the failed child down."""
+    node, msg = tree.root, ""
+    while True:
+        if node.feedback_message:
+            msg = f"{node.name}: {node.feedback_message}"
+        failed = [c for c in node.children if c.status == Status.FAILURE]
+        if not failed:
+            return msg
+        cur = getattr(node, "current_child", None)
+        node = cur if cur in failed else failed[-1]

@@ -1,0 +1,221 @@
+"""The arbiter: options with feasibility, a policy's choice, recovery after a failure as a
+visible decision in the trace, bounded retries; and the four policies behind one interface."""
+
+from __future__ import annotations
+
+import io
+import textwrap
+
+import pytest
+
+from arch_bt.engine import (TREE_SCHEMA, Decision, KeyboardPolicy, OraclePolicy, PolicyError,
+                            RandomPolicy, ScriptedPolicy, TraceWriter, make_policy, read_trace,
+                            run_episode)
+from tests.conftest import REPO
+from tests.test_engine_fakes import fake_context, fake_engine, write_tree
+
+HEAD = f"schema: {TREE_SCHEMA}\ntask: {REPO}/tasks/beam.yaml\n"
+
+FLAT = """
+root:
+  arbiter:
+    name: assemble
+    args: {part: pending_parts}
+    until: {condition: {check: all_done}}
+    max_decisions: 40
+    max_failures: 3
+    options:
+      - primitive: {skill: GRASP, params: {part: "{part}"}}
+      - primitive: {skill: INSERT, params: {part: "{part}"}}
+      - primitive: {skill: WIGGLE, params: {part: "{part}"}}
+"""
+
+
+def run(tmp_path, policy_factory, body=FLAT, jams=None):
+    eng, _ = fake_engine(jams)
+    tree = eng.build(eng.load(write_tree(tmp_path, HEAD + textwrap.dedent(body))))
+    ctx = fake_context()
+    policy = policy_factory(ctx)
+    out = io.StringIO()
+    res = run_episode(tree, ctx, policy, trace=TraceWriter(out), seed=7)
+    p = tmp_path / "t.jsonl"
+    p.write_text(out.getvalue())
+    return res, read_trace(p), ctx
+
+
+class Recovering:
+    """Test policy: the expected next step, but WIGGLE after any failure."""
+
+    name = "recovering"
+
+    def decide(self, obs, options, history):
+        if obs.trigger == "after_failure":
+            part = history[-1].args["part"]
+            o = next(o for o in options if o.skill == "WIGGLE" and o.part == part)
+        elif obs.held is not None:
+            o = next(o for o in options if o.skill == "INSERT" and o.part == obs.held)
+        else:
+            o = next(o for o in options if o.feasible and o.skill == "GRASP")
+        return Decision(o.key, {}, {o.key: 1.0}, "test")
+
+
+def test_a_failed_child_leads_to_a_recovery_decision_that_the_trace_shows(tmp_path):
+    res, trace, ctx = run(tmp_path, lambda ctx: Recovering(), jams={"leg_2": 1})
+    assert res.ok and ctx.world.state.done == {"leg_1", "leg_2", "foot_1", "foot_2"}
+    d = trace.of_type("decision")
+    i = next(k for k, x in enumerate(d) if x["trigger"] == "after_failure")
+    assert d[i]["last_failure"] == "jam: leg_2 jammed"
+    assert d[i]["choice"] == "WIGGLE(leg_2)" and d[i]["params"] == {"part": "leg_2"}
+    assert d[i - 1]["choice"] == "INSERT(leg_2)" and d[i + 1]["choice"] == "INSERT(leg_2)"
+    ends = [e for e in trace.of_type("option_end") if e["index"] == d[i - 1]["index"]]
+    assert ends[0]["outcome"] == "failure"
+
+
+def test_options_carry_feasibility_from_preconditions(tmp_path):
+    res, trace, _ = run(tmp_path, lambda ctx: Recovering())
+    first = trace.of_type("decision")[0]
+    opts = {o["key"]: o for o in first["options"]}
+    assert len(opts) == 3 * 4  # three children x four pending parts
+    assert opts["GRASP(leg_1)"]["feasible"]
+    assert not opts["GRASP(foot_1)"]["feasible"]
+    assert opts["GRASP(foot_1)"]["violations"] == ["prerequisites"]
+    assert opts["INSERT(leg_1)"]["violations"] == ["not_holding"]
+    assert first["observation"]["held"] is None and "scores" in first
+
+
+def test_recovery_is_bounded_by_max_failures(tmp_path):
+    res, trace, _ = run(tmp_path, lambda ctx: OraclePolicy(ctx, insert_retries=99),
+                        jams={"leg_1": 99})
+    assert not res.ok and "too_many_failures: 4" in res.reason
+    assert sum(1 for d in trace.of_type("decision") if d["trigger"] == "after_failure") == 3
+
+
+def test_a_policy_that_gives_up_fails_the_arbiter_with_its_reason(tmp_path):
+    class Quitter:
+        name = "quitter"
+
+        def decide(self, obs, options, history):
+            return Decision.give_up("bored")
+
+    res, trace, _ = run(tmp_path, lambda ctx: Quitter())
+    assert not res.ok and "policy_gave_up: bored" in res.reason
+    assert trace.of_type("decision")[0]["choice"] is None
+
+
+def test_an_invalid_choice_is_refused(tmp_path):
+    class Liar:
+        name = "liar"
+
+        def decide(self, obs, options, history):
+            return Decision(options[0].key, {"part": "table"})
+
+    res, _, _ = run(tmp_path, lambda ctx: Liar())
+    assert not res.ok and "invalid_decision" in res.reason
+
+
+def test_oracle_recovers_from_jams_and_completes_the_task(tmp_path):
+    res, trace, ctx = run(tmp_path, lambda ctx: make_policy("oracle", ctx),
+                          jams={"leg_1": 1, "foot_2": 1})
+    assert res.ok, res.reason
+    choices = [d["choice"] for d in trace.of_type("decision")]
+    assert choices[:4] == ["GRASP(leg_1)", "INSERT(leg_1)", "INSERT(leg_1)", "GRASP(leg_2)"]
+    assert all(d["scores"][d["choice"]] == max(d["scores"].values())
+               for d in trace.of_type("decision"))
+
+
+def test_oracle_puts_down_and_regrasps_after_repeated_insert_failures(tmp_path):
+    body = FLAT.replace("      - primitive: {skill: WIGGLE",
+                        "      - primitive: {skill: PLACE, params: {part: \"{part}\"}}\n"
+                        "      - primitive: {skill: WIGGLE")
+    eng, _ = fake_engine({"leg_1": 2})
+
+    class Place:
+        name = "PLACE"
+        Params = eng.skills.get("GRASP").Params
+
+        def preconditions(self, ctx, p):
+            return [] if ctx.world.state.held == p.part else []
+
+        def execute(self, ctx, p):
+            yield
+            ctx.world.state.held = None
+            ctx.backend.held = None
+            from arch_bt.skill import SkillResult
+            return SkillResult.success()
+
+        def postconditions(self, ctx, p):
+            return []
+
+    eng.skills.register(Place())
+    tree = eng.build(eng.load(write_tree(tmp_path, HEAD + textwrap.dedent(body))))
+    ctx = fake_context()
+    out = io.StringIO()
+    res = run_episode(tree, ctx, OraclePolicy(ctx, insert_retries=2), trace=TraceWriter(out))
+    assert res.ok
+    p = tmp_path / "t.jsonl"
+    p.write_text(out.getvalue())
+    choices = [d["choice"] for d in read_trace(p).of_type("decision")]
+    assert choices[:5] == ["GRASP(leg_1)", "INSERT(leg_1)", "INSERT(leg_1)", "PLACE(leg_1)",
+                           "GRASP(leg_1)"]
+
+
+def test_scripted_follows_the_task_order_and_shortest_paths(tmp_path):
+    res, trace, _ = run(tmp_path, lambda ctx: ScriptedPolicy(ctx.task))
+    assert res.ok
+    choices = [d["choice"] for d in trace.of_type("decision")]
+    assert choices == [f"{s}({p})" for p in ("leg_1", "leg_2", "foot_1", "foot_2")
+                       for s in ("GRASP", "INSERT")]
+
+
+def test_random_is_seeded(tmp_path):
+    def choices(seed):
+        _, trace, _ = run(tmp_path, lambda ctx: RandomPolicy(seed))
+        return [d["choice"] for d in trace.of_type("decision")]
+
+    assert choices(3) == choices(3)
+    a, b = choices(1), choices(2)
+    assert a != b or len(a) > 0
+
+
+@pytest.mark.parametrize("typed,first_choice", [
+    ("1\n", "GRASP(leg_1)"),
+    ("grasp leg_2\n", "GRASP(leg_2)"),
+    ("nonsense\n99\nGRASP leg_1\n", "GRASP(leg_1)"),
+])
+def test_keyboard_reads_numbers_or_skill_and_part(tmp_path, typed, first_choice):
+    shown = io.StringIO()
+    stdin = io.StringIO(typed + "q\n")
+    res, trace, _ = run(tmp_path, lambda ctx: KeyboardPolicy(stdin, shown))
+    d = trace.of_type("decision")
+    assert d[0]["choice"] == first_choice
+    assert d[-1]["choice"] is None and "operator_quit" in res.reason
+    assert "GRASP(foot_1)  [infeasible: prerequisites]" in shown.getvalue()
+
+
+def test_keyboard_end_of_input_quits_cleanly(tmp_path):
+    res, _, _ = run(tmp_path, lambda ctx: KeyboardPolicy(io.StringIO(""), io.StringIO()))
+    assert not res.ok and "operator_quit: end of input" in res.reason
+
+
+def test_unknown_policy_names_the_known_ones():
+    with pytest.raises(PolicyError, match="unknown policy 'dit'; expected one of: keyboard, "
+                                          "oracle, random, scripted"):
+        make_policy("dit", None)
+
+
+def test_an_arbiter_without_until_succeeds_with_its_first_successful_child(tmp_path):
+    body = """
+    root:
+      for_each:
+        child:
+          arbiter:
+            name: "place {part}"
+            until: {condition: {check: done, params: {part: "{part}"}}}
+            options:
+              - primitive: {skill: GRASP, params: {part: "{part}"}}
+              - primitive: {skill: INSERT, params: {part: "{part}"}}
+    """
+    res, trace, ctx = run(tmp_path, lambda ctx: make_policy("scripted", ctx), body=body)
+    assert res.ok and len(ctx.world.state.done) == 4
+    arbiters = [n["name"] for n in trace.header["nodes"] if n["type"] == "arbiter"]
+    assert arbiters == ["place leg_1", "place leg_2", "place foot_1", "place foot_2"]
