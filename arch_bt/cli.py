@@ -216,9 +216,14 @@ def _trace_show_args(p: argparse.ArgumentParser) -> None:
 
 def _trace_show(args: argparse.Namespace) -> int:
     from arch_bt.engine import read_trace
+    from arch_bt.errors import ArchError
     from arch_bt.engine.report import dot_from_nodes, node_stats, show, write_graph
 
-    trace = read_trace(args.file)
+    try:
+        trace = read_trace(args.file)
+    except ArchError as e:  # missing file, not a trace
+        print(str(e), file=sys.stderr)
+        return EXIT_CONFIG
     print(show(trace))
     if args.graph is not None:
         out = write_graph(dot_from_nodes(trace.header.get("nodes", []), node_stats(trace),
@@ -236,9 +241,14 @@ def _trace_summary(args: argparse.Namespace) -> int:
     import json
 
     from arch_bt.engine import read_trace
+    from arch_bt.errors import ArchError
     from arch_bt.engine.report import format_summary, summary
 
-    s = summary(read_trace(args.file))
+    try:
+        s = summary(read_trace(args.file))
+    except ArchError as e:
+        print(str(e), file=sys.stderr)
+        return EXIT_CONFIG
     print(json.dumps(s, indent=2) if args.json else format_summary(s))
     return EXIT_OK
 
