@@ -1,0 +1,63 @@
+"""The suite runner: same records whatever the number of workers, resume, crashes recorded."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from arch_bt.suite.metrics import Attempt, TrialRecord
+from arch_bt.suite.runner import record_from_json, record_to_json, run_suite, trial_path
+from arch_bt.suite.spec import PolicySpec, Randomization, SuiteSpec
+
+
+def suite(trials: int = 6) -> SuiteSpec:
+    return SuiteSpec(name="fake", file="fake.yaml", task=Path("t"), tree=Path("t"),
+                     policy=PolicySpec("random"), trials=trials, seed=10, horizon=100, parts=None,
+                     perception=False, randomization=Randomization(), faults=())
+
+
+def fake_trial(s: SuiteSpec, i: int, out: Path) -> TrialRecord:
+    """Deterministic in the seed, like a real episode; trial 3 crashes."""
+    if i == 3:
+        raise RuntimeError("simulated crash in trial 3")
+    rng = np.random.default_rng(s.trial_seed(i))
+    n_fail = int(rng.integers(0, 3))
+    attempts = [Attempt("GRASP", "p", False, "grasp_slip")] * n_fail + [Attempt("GRASP", "p", True),
+                                                                       Attempt("INSERT", "p", True)]
+    return TrialRecord(trial=i, seed=s.trial_seed(i), success=bool(rng.random() < 0.8),
+                       shortest_path=2, attempts=tuple(attempts), sim_s=1.0, wall_s=0.01)
+
+
+def strip(records):
+    return [record_to_json(r) | {"wall_s": 0.0, "error": (r.error or "").splitlines()[-1:]}
+            for r in records]
+
+
+def test_records_round_trip_through_json():
+    r = fake_trial(suite(), 0, Path("."))
+    assert record_from_json(json.loads(json.dumps(record_to_json(r)))) == r
+
+
+def test_a_crashing_trial_is_an_error_record_and_the_suite_goes_on(tmp_path):
+    recs = run_suite(suite(), tmp_path, fake_trial, progress=False)
+    assert len(recs) == 6 and [r.trial for r in recs] == list(range(6))
+    assert recs[3].error is not None and "simulated crash in trial 3" in recs[3].error
+    assert not recs[3].success
+    assert all(r.error is None for i, r in enumerate(recs) if i != 3)
+    assert trial_path(tmp_path, 5).is_file()
+
+
+def test_two_workers_give_the_same_records_as_one(tmp_path):
+    one = run_suite(suite(), tmp_path / "one", fake_trial, workers=1, progress=False)
+    two = run_suite(suite(), tmp_path / "two", fake_trial, workers=2, progress=False)
+    assert strip(one) == strip(two)
+
+
+def test_resume_skips_finished_trials(tmp_path):
+    run_suite(suite(trials=3), tmp_path, fake_trial, progress=False)
+    before = {i: trial_path(tmp_path, i).stat().st_mtime_ns for i in range(3)}
+    recs = run_suite(suite(trials=5), tmp_path, fake_trial, resume=True, progress=False)
+    assert [trial_path(tmp_path, i).stat().st_mtime_ns for i in range(3)] == list(before.values())
+    assert len(recs) == 5 and all(trial_path(tmp_path, i).is_file() for i in range(5))
