@@ -79,3 +79,11 @@ def test_all_problems_are_reported_together(tmp_path):
     with pytest.raises(ConfigError) as e:
         load_suite(write(tmp_path, text), PARTS)
     assert {i.path for i in e.value.issues} >= {"trials", "seed"}
+
+
+def test_per_part_runs_the_trials_for_each_part_alone(tmp_path):
+    s = load_suite(write(tmp_path, GOOD.replace("parts: [leg_1, foot_1]",
+                                                "parts: [leg_1, foot_1]\nper_part: true")), PARTS)
+    assert s.total_trials == 10
+    assert s.trial_parts(0) == ("leg_1",) and s.trial_parts(9) == ("foot_1",)
+    assert s.trial_seed(9) == 109

@@ -79,17 +79,17 @@ def run_suite(suite: SuiteSpec, out: str | Path, trial_fn: TrialFn, workers: int
     (out / "trials").mkdir(parents=True, exist_ok=True)
     done: dict[int, TrialRecord] = {}
     if resume:
-        for i in range(suite.trials):
+        for i in range(suite.total_trials):
             p = trial_path(out, i)
             if p.is_file():
                 try:
                     done[i] = record_from_json(json.loads(p.read_text()))
                 except (ValueError, TypeError, KeyError) as e:
                     log.warning("re-running trial %d: unreadable record %s (%s)", i, p, e)
-    todo = [i for i in range(suite.trials) if i not in done]
-    log.info("suite %s: %d trials, %d to run (%d resumed), workers=%s", suite.name, suite.trials,
+    todo = [i for i in range(suite.total_trials) if i not in done]
+    log.info("suite %s: %d trials, %d to run (%d resumed), workers=%s", suite.name, suite.total_trials,
              len(todo), len(done), "ray" if ray_address else workers)
-    bar = _progress(suite.trials, len(done)) if progress else None
+    bar = _progress(suite.total_trials, len(done)) if progress else None
     ok = sum(r.success for r in done.values())
 
     def finished(rec: TrialRecord) -> None:
@@ -121,7 +121,7 @@ def run_suite(suite: SuiteSpec, out: str | Path, trial_fn: TrialFn, workers: int
     finally:
         if bar is not None:
             bar.close()
-    return [done[i] for i in range(suite.trials)]
+    return [done[i] for i in range(suite.total_trials)]
 
 
 def _crash_record(suite: SuiteSpec, i: int, why: str) -> TrialRecord:

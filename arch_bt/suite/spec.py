@@ -11,6 +11,7 @@ trials: 20
 seed: 0                              # trial i runs with seed + i
 horizon: 25000                       # control steps (200 s at 125 Hz)
 parts: [hexagon]                     # optional: only these movable parts are spawned
+per_part: false                      # true: `trials` trials for each part of `parts`, alone
 perception: {enabled: false}         # poses from the perception module when enabled
 randomization:
   orientations: [upright]            # optional subset of each part's spawn orientations
@@ -86,9 +87,22 @@ class SuiteSpec:
     randomization: Randomization
     faults: tuple[Fault, ...]
     description: str = ""
+    per_part: bool = False
+
+    @property
+    def total_trials(self) -> int:
+        return self.trials * (len(self.parts) if self.per_part and self.parts else 1)
 
     def trial_seed(self, i: int) -> int:
         return self.seed + i
+
+    def trial_parts(self, i: int) -> tuple[str, ...] | None:
+        """The movable parts spawned in trial ``i`` (None: all of the task's)."""
+        if not 0 <= i < self.total_trials:
+            raise IndexError(f"trial {i} out of range 0..{self.total_trials - 1}")
+        if self.per_part and self.parts:
+            return (self.parts[i // self.trials],)
+        return self.parts
 
 
 def _resolve(base: Path, sec: Section, key: str) -> Path | None:
@@ -153,8 +167,8 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     base = Path(doc.file).resolve().parent
     root = Section.root(doc, issues)
     root.check_keys(required=["schema", "name", "task", "tree", "policy"],
-                    optional=["description", "trials", "seed", "horizon", "parts", "perception",
-                              "randomization", "faults"])
+                    optional=["description", "trials", "seed", "horizon", "parts", "per_part",
+                              "perception", "randomization", "faults"])
     schema = root.string("schema", default=None)
     if schema is not None and schema != SCHEMA:
         root.error("schema", f"unsupported schema {schema!r}; expected {SCHEMA!r}")
@@ -186,6 +200,9 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
             if p not in task_parts:
                 root.error(("parts", i), f"undefined part {p!r}; movable parts of the task: "
                                          f"{', '.join(sorted(task_parts))}")
+    per_part = bool(root.boolean("per_part", default=False))
+    if per_part and not parts:
+        root.error("per_part", "per_part needs a list of `parts`")
     perception = False
     per = root.section("perception", required=False)
     if per is not None:
@@ -226,4 +243,4 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     return SuiteSpec(name=name, file=doc.file, task=task, tree=tree, policy=policy,
                      trials=trials, seed=seed, horizon=horizon, parts=parts,
                      perception=perception, randomization=rnd, faults=tuple(faults),
-                     description=root.string("description", default=""))
+                     description=root.string("description", default=""), per_part=per_part)

@@ -1,0 +1,129 @@
+"""Suite results as JSON, Markdown and HTML with the paper's tables.
+
+* Table 1 style: one row for the suite — trials, SR, SPL, % Grasped, % Inserted, errors.
+* Table 2 style: one row per object — SR of the trials that spawned it alone (``per_part``
+  suites), % Grasped and % Inserted over every attempt on that object.
+* Failure reasons with counts, timing (wall, sim, sim/wall), and crashed trials.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from arch_bt.suite.metrics import (TrialRecord, failure_counts, grasp_rate, insert_rate,
+                                   success_rate, summarize)
+from arch_bt.suite.runner import record_to_json
+from arch_bt.suite.spec import SuiteSpec
+
+
+def _pct(v: float | None) -> str:
+    return "–" if v is None else f"{100 * v:.1f}"
+
+
+def object_rows(suite: SuiteSpec, records: Sequence[TrialRecord],
+                parts: Sequence[str]) -> list[dict[str, Any]]:
+    rows = []
+    for part in parts:
+        alone = [r for i, r in enumerate(records)
+                 if suite.per_part and suite.trial_parts(i) == (part,)]
+        g, gn = grasp_rate(records, part)
+        ins, n_ins = insert_rate(records, part)
+        rows.append({"object": part, "trials": len(alone),
+                     "sr": success_rate(alone) if alone else None,
+                     "grasped": g, "grasp_attempts": gn, "inserted": ins,
+                     "insert_attempts": n_ins})
+    return rows
+
+
+def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequence[str],
+                 machine: dict[str, Any] | None = None) -> dict[str, Any]:
+    s = summarize(records)
+    return {
+        "suite": {"name": suite.name, "file": suite.file, "task": str(suite.task),
+                  "tree": str(suite.tree), "policy": asdict(suite.policy),
+                  "trials": suite.total_trials, "seed": suite.seed, "per_part": suite.per_part,
+                  "perception": suite.perception, "faults": [asdict(f) for f in suite.faults]},
+        "summary": asdict(s) | {"real_time_factor": s.real_time_factor},
+        "objects": object_rows(suite, records, parts),
+        "failures": failure_counts(records),
+        "machine": machine or {},
+        "trials": [record_to_json(r) for r in records],
+    }
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[list[str]]:
+    return [header, *rows]
+
+
+def _tables(report: dict[str, Any]) -> list[tuple[str, list[list[str]]]]:
+    s = report["summary"]
+    main = _table(["suite", "trials", "SR (%)", "SPL", "% Grasped", "% Inserted", "errors"],
+                  [[report["suite"]["name"], str(s["trials"]), _pct(s["sr"]), f"{s['spl']:.3f}",
+                    _pct(s["grasped"]), _pct(s["inserted"]), str(s["errors"])]])
+    objs = _table(["object", "trials alone", "SR (%)", "% Grasped", "% Inserted"],
+                  [[o["object"], str(o["trials"]), _pct(o["sr"]),
+                    f"{_pct(o['grasped'])} ({o['grasp_attempts']})",
+                    f"{_pct(o['inserted'])} ({o['insert_attempts']})"]
+                   for o in report["objects"]])
+    fails = _table(["failure", "count"], [[k, str(v)] for k, v in report["failures"].items()])
+    timing = _table(["mean wall (s)", "mean sim (s)", "sim / wall"],
+                    [[f"{s['mean_wall_s']:.1f}", f"{s['mean_sim_s']:.1f}",
+                      f"{s['real_time_factor']:.1f}"]])
+    out = [("Task (paper Table 1)", main), ("Per object (paper Table 2)", objs),
+           ("Timing", timing)]
+    if len(fails) > 1:
+        out.append(("Failure reasons (primitive:reason)", fails))
+    return out
+
+
+def to_markdown(report: dict[str, Any]) -> str:
+    lines = [f"# Suite {report['suite']['name']}", "",
+             f"policy `{report['suite']['policy']['name']}`, {report['suite']['trials']} trials, "
+             f"seed {report['suite']['seed']}, perception "
+             f"{'on' if report['suite']['perception'] else 'off (true poses)'}, "
+             f"{len(report['suite']['faults'])} fault kinds", ""]
+    for title, rows in _tables(report):
+        lines += [f"## {title}", "", "| " + " | ".join(rows[0]) + " |",
+                  "|" + "---|" * len(rows[0])]
+        lines += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+        lines.append("")
+    errors = [t for t in report["trials"] if t.get("error")]
+    if errors:
+        lines += ["## Crashed trials", ""]
+        lines += [f"- trial {t['trial']} (seed {t['seed']}): "
+                  f"`{t['error'].strip().splitlines()[-1]}`" for t in errors]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def to_html(report: dict[str, Any]) -> str:
+    esc = html.escape
+    parts = ["<!doctype html><html><head><meta charset='utf-8'>",
+             f"<title>Suite {esc(report['suite']['name'])}</title>",
+             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;"
+             "margin-bottom:1.5em}td,th{border:1px solid #999;padding:4px 10px;text-align:right}"
+             "th{background:#eee}td:first-child,th:first-child{text-align:left}</style>",
+             "</head><body>", f"<h1>Suite {esc(report['suite']['name'])}</h1>"]
+    for title, rows in _tables(report):
+        parts.append(f"<h2>{esc(title)}</h2><table><tr>"
+                     + "".join(f"<th>{esc(c)}</th>" for c in rows[0]) + "</tr>")
+        for r in rows[1:]:
+            parts.append("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>")
+        parts.append("</table>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def write_report(out: str | Path, report: dict[str, Any]) -> dict[str, Path]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / "results.json", "md": out / "report.md", "html": out / "report.html"}
+    paths["json"].write_text(json.dumps(report, indent=1))
+    paths["md"].write_text(to_markdown(report))
+    paths["html"].write_text(to_html(report))
+    return paths
