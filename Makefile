@@ -9,7 +9,7 @@ $(STAMP): pyproject.toml
 	bash scripts/install_system_deps.sh
 	test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(VENV)/bin/pip install -q --upgrade pip
-	$(VENV)/bin/pip install -q -e '.[test]'
+	$(VENV)/bin/pip install -q -e '.[test,ray]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -61,3 +61,17 @@ def test_resume_skips_finished_trials(tmp_path):
     recs = run_suite(suite(trials=5), tmp_path, fake_trial, resume=True, progress=False)
     assert [trial_path(tmp_path, i).stat().st_mtime_ns for i in range(3)] == list(before.values())
     assert len(recs) == 5 and all(trial_path(tmp_path, i).is_file() for i in range(5))
+
+
+def test_ray_gives_the_same_records_as_the_process_pool(tmp_path):
+    import pytest
+
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        via_ray = run_suite(suite(), tmp_path / "ray", fake_trial, ray_address="auto",
+                            progress=False)
+    finally:
+        ray.shutdown()
+    pool = run_suite(suite(), tmp_path / "pool", fake_trial, workers=2, progress=False)
+    assert strip(via_ray) == strip(pool)
