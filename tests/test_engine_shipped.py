@@ -135,8 +135,7 @@ def real_oracle_episode(name: str, seed: int, trace_path=None, horizon: int = 25
     scene = build_scene(t, seed=seed)
     try:
         services = MotionServices.build(t)
-        ctx = EngineContext(scene.backend, GroundTruthWorld(scene.backend), t, motion=services,
-                            collision=getattr(services, "collision", None))
+        ctx = EngineContext(scene.backend, GroundTruthWorld(scene.backend), t, motion=services)
         writer = TraceWriter.open(trace_path) if trace_path else None
         try:
             res = run_episode(built, ctx, make_policy("oracle", ctx), horizon=horizon,

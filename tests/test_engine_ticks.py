@@ -299,3 +299,27 @@ def test_a_reference_that_cannot_be_resolved_is_a_bad_params_failure(tmp_path):
         """, engine=(eng, count), ctx=ctx)
     assert not res.ok and "bad_params" in res.reason
     assert trace.of_type("primitive_end")[0]["stage"] == "params"
+
+
+def test_robot_in_collision_asks_the_motion_services_collision_world(tmp_path):
+    class World:  # stands in for skills.motion.MotionServices (FCL)
+        def __init__(self):
+            self.synced = 0
+            self.collision = self
+
+        def sync(self, world, backend):
+            self.synced += 1
+
+        def collisions(self, q, width):
+            return ["panda_hand<->table"]
+
+    ctx = fake_context()
+    ctx.motion = World()
+    res, *_ = episode(tmp_path, """
+        root:
+          condition: {check: robot_in_collision}
+        """, ctx=ctx)
+    assert res.ok and ctx.motion.synced == 1
+    ctx2 = fake_context()
+    res2, *_ = episode(tmp_path, "root:\n  condition: {check: robot_in_collision}\n", ctx=ctx2)
+    assert not res2.ok and "no collision world" in res2.reason

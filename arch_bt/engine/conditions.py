@@ -4,9 +4,11 @@ A condition returns ``(holds, message)``; the leaf turns that into SUCCESS or FA
 message as its ``feedback_message``. Conditions read the world model (estimated poses, the
 assembly bookkeeping) and the backend's contact queries; ``inserted`` compares the part's pose
 with its goal *relative to where its receptacle actually is*, within the task's tolerances.
-When the context carries a collision world (``ctx.collision``, an object with
-``in_collision(a, b) -> bool``, e.g. the motion library's FCL world), ``in_collision`` asks it;
-otherwise it asks the backend for penetrating contacts.
+``robot_in_collision`` is an FCL query: the motion library's collision world (``ctx.motion``, a
+:class:`skills.motion.MotionServices`, duck-typed here so the core imports no FCL) is synced
+to the world model and asked about the robot at its current joints and finger opening.
+``in_collision`` between two bodies asks the backend for penetrating contacts (or
+``ctx.collision.in_collision(a, b)`` when the context carries such an object).
 """
 
 from __future__ import annotations
@@ -174,6 +176,17 @@ def _in_collision(ctx: Any, a: Mapping[str, Any]) -> tuple[bool, str]:
                  else f"{body}: no penetration beyond {depth * 1000:.1f} mm")
 
 
+def _robot_in_collision(ctx: Any, a: Mapping[str, Any]) -> tuple[bool, str]:
+    motion = getattr(ctx, "motion", None)
+    if motion is None:
+        return False, "no collision world: the context has no motion services (ctx.motion)"
+    be = ctx.backend
+    motion.sync(ctx.world, be)
+    pairs = motion.collision.collisions(be.joint_positions(), be.gripper_width())
+    return bool(pairs), ("robot collides: " + ", ".join(map(str, pairs)) if pairs
+                         else "robot is collision-free (FCL)")
+
+
 def default_conditions() -> ConditionRegistry:
     """The built-in condition leaves, registered explicitly."""
     reg = ConditionRegistry()
@@ -194,6 +207,9 @@ def default_conditions() -> ConditionRegistry:
                       (ConditionArg("body", "body"), ConditionArg("other", "body", required=False),
                        ConditionArg("depth", "number", required=False, default=0.001)),
                       _in_collision),
+        ConditionType("robot_in_collision", "FCL: the robot at its current joints (and the "
+                      "part it holds) collides with the environment or itself", (),
+                      _robot_in_collision),
     ):
         reg.register(c)
     return reg
