@@ -245,3 +245,15 @@ def test_json_schema_is_generated_from_the_registry():
     seq = schema["$defs"]["node_sequence"]
     assert "memory" in seq["required"] and seq["additionalProperties"] is False
     assert schema["$defs"]["node_retry"]["properties"]["attempts"]["minimum"] == 1
+
+
+def test_the_engine_core_imports_no_simulator_learning_or_planning_library():
+    import subprocess
+    import sys
+
+    code = ("import sys, arch_bt.engine, arch_bt.engine.report; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('pybullet', 'torch', 'ompl', 'fcl', 'skills')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=REPO)
+    assert out.stdout.strip() == "[]"
