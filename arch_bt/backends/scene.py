@@ -47,14 +47,23 @@ def part_color(index: int) -> tuple[float, float, float, float]:
     return (*_PALETTE[index % len(_PALETTE)], 1.0)
 
 
-def spawn_items(task: TaskSpec) -> list[SpawnItem]:
-    return [SpawnItem(n, np.asarray(task.geometry(n).visual_mesh().vertices),
-                      task.part(n).orientations) for n in task.movable_parts]
+def spawn_items(task: TaskSpec, orientations: tuple[str, ...] | None = None) -> list[SpawnItem]:
+    """What the spawner places; ``orientations`` (if given) restricts every part's choices."""
+    items = []
+    for n in task.movable_parts:
+        allowed = task.part(n).orientations
+        if orientations is not None:
+            allowed = tuple(o for o in allowed if o in orientations) or allowed
+        items.append(SpawnItem(n, np.asarray(task.geometry(n).visual_mesh().vertices), allowed))
+    return items
 
 
 def build_scene(task: TaskSpec, seed: int = 0, gui: bool = False, settle_s: float = 0.5,
-                placements: dict[str, Placement] | None = None) -> Scene:
-    """Build the workcell for ``task`` with parts at seeded initial poses, then let them settle."""
+                placements: dict[str, Placement] | None = None,
+                orientations: tuple[str, ...] | None = None, friction_scale: float = 1.0,
+                mass_scale: float = 1.0) -> Scene:
+    """Build the workcell for ``task`` with parts at seeded initial poses, then let them settle.
+    ``friction_scale`` and ``mass_scale`` randomize the parts' physics (suites draw them)."""
     t0 = time.perf_counter()
     wc = task.workcell
     be = PyBulletBackend(wc, gui=gui)
@@ -71,12 +80,13 @@ def build_scene(task: TaskSpec, seed: int = 0, gui: bool = False, settle_s: floa
                         friction=spec.friction, color=color)
         if placements is None:
             rng = np.random.default_rng(seed)
-            placements = {pl.name: pl for pl in sample_placements(spawn_items(task),
-                                                                   wc.grasp_region, rng)}
+            items = spawn_items(task, orientations)
+            placements = {pl.name: pl for pl in sample_placements(items, wc.grasp_region, rng)}
         for i, name in enumerate(task.movable_parts):
             spec = task.part(name)
             be.add_part(name, task.geometry(name), placements[name].pose, fixed=False,
-                        density=spec.density, friction=spec.friction, color=part_color(i))
+                        density=spec.density * mass_scale, friction=spec.friction * friction_scale,
+                        color=part_color(i))
         be.step(max(1, int(round(settle_s / be.control_dt))))
     except BaseException:
         be.close()
