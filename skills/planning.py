@@ -61,7 +61,7 @@ class PlannerConfig:
     slice_s: float = 0.004  # planner time per PlanningJob.step (one control tick)
     edge_resolution: float = 0.02  # rad: OMPL's motion-validity step along edges
     simplify_budget_s: float = 0.01
-    densify_step: float = 0.02  # rad: max joint change between consecutive output waypoints
+    densify_step: float = 0.05  # rad: max joint change between output waypoints (spline deviation ~0.005 rad)
     check_step: float = 0.01  # rad: dense re-check of the final path (and of a straight line)
     prm_roadmap_s: float = 0.5  # roadmap growth on the first PRM query (not counted per query)
     range: float = 0.0  # RRTConnect extension length (rad); 0 = OMPL default (20% of extent)

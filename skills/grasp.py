@@ -1,0 +1,273 @@
+"""GRASP(o, p_g): pick a part by friction with a parallel gripper.
+
+**Grasp frame, chosen from the estimated part pose** (``world.part_pose(o)`` at the ``grasp``
+site, :mod:`arch_bt.grasp` convention: TCP z out of the fingers, fingers close along TCP y):
+
+* *upright* (part z within 30 deg of vertical): top-down; the fingers close along the site's
+  x axis projected on the table plane; finger span = ``PartGeometry.grasp_width``.
+* *lying on its side* (part z within 30 deg of horizontal; FMB pegs spawned ``side``): still
+  approached from above (TCP z down), but the fingers close along the horizontal direction
+  perpendicular to the part's axis, across the lying peg at the grasp site; the TCP goes to the
+  site's centre (the peg axis). The finger span is measured from the collision vertices near the
+  site along that direction. The part x/y axes therefore play no role for a side grasp.
+* anything else (tilted part): precondition failure ``grasp_pose``.
+
+A parallel gripper is symmetric, so the TCP yaw and yaw + pi are both tried (IK and collision).
+
+Sequence: open, planned MOVE to the pre-grasp (``approach`` above, per part kind), straight-line
+approach under a force guard, close with ``force``, lift straight up. Checks: the finger opening
+is within ``width_tol`` of the expected span (else ``grasp_missed``) and the part rose with the
+hand, staying put in the hand (else ``grasp_slip``). On success ``world.state.held = o`` and the
+part is attached to the hand in the collision world.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from arch_bt.geometry import Pose, matrix_to_quat
+from arch_bt.skill import SkillResult, SkillRun, Violation
+from skills.cartesian import ForceGuard, MoveOutcome
+from skills.motion import hold_position, linear, missing_services, plan_and_execute, services_of, wait
+
+#: pre-grasp height above the grasp pose, per CAD kind (m): clears the part's top and neighbours
+APPROACH_BY_KIND = {
+    "fmb_peg": 0.08, "beam_leg": 0.08, "stool_leg": 0.08, "beam_foot": 0.06, "stool_foot": 0.06,
+}
+DEFAULT_APPROACH = 0.08
+#: Panda fingertips end 7.4 mm below the TCP (finger joint origin 58.4 mm + finger mesh 54 mm
+#: - TCP 105 mm, from the URDF)
+FINGERTIP_BELOW_TCP = 0.0074
+#: finger opening beyond the expected span while approaching (m, total)
+OPEN_MARGIN = 0.016
+UPRIGHT_COS = math.cos(math.radians(30))
+SIDE_COS = math.cos(math.radians(60))
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    tcp: Pose  # grasp pose of the TCP
+    pre: Pose  # pre-grasp pose
+    q_pre: np.ndarray
+    q_grasp: np.ndarray
+    width: float  # expected finger span on the part (m)
+    mode: str  # "top" | "side"
+
+
+def _tcp_frame(position: np.ndarray, closing: np.ndarray) -> Pose:
+    """TCP pointing down (z = -world z), fingers closing along the horizontal ``closing``."""
+    y = np.array([closing[0], closing[1], 0.0])
+    y /= np.linalg.norm(y)
+    z = np.array([0.0, 0.0, -1.0])
+    x = np.cross(y, z)
+    R = np.column_stack([x, y, z])
+    return Pose(tuple(position.tolist()), tuple(matrix_to_quat(R).tolist()))
+
+
+def grasp_candidates(ctx, part: str, site: str = "grasp") -> tuple[list[tuple[Pose, float, str]], str]:
+    """(TCP pose, finger span, mode) candidates for the part's estimated pose, or ([], why)."""
+    geom = ctx.task.geometry(part)
+    if site not in geom.sites:
+        return [], f"part {part!r} has no site {site!r}; sites: {', '.join(geom.sites)}"
+    P = ctx.world.part_pose(part)
+    S = P @ geom.sites[site]
+    Rs = S.rotation
+    zc = abs(Rs[2, 2])
+    if zc >= UPRIGHT_COS:
+        closing, width, mode = Rs[:, 0], geom.grasp_width, "top"
+        if np.linalg.norm(closing[:2]) < 1e-6:
+            closing = Rs[:, 1]
+    elif zc <= SIDE_COS:
+        axis = Rs[:, 2]
+        closing = np.cross([0.0, 0.0, 1.0], axis)
+        closing /= np.linalg.norm(closing)
+        # span across the part near the site, along the closing direction (part frame)
+        site_z = geom.sites[site].p[2]
+        pieces = [pc for pc in geom.collision if pc[:, 2].min() <= site_z <= pc[:, 2].max()]
+        if not pieces:
+            return [], f"no collision piece of {part!r} spans its {site!r} site"
+        near = np.concatenate(pieces)  # prisms along z: their section at the site is the span
+        c_part = P.rotation.T @ closing
+        width, mode = float(np.ptp(near @ c_part)), "side"
+    else:
+        return [], f"part {part!r} is tilted ({math.degrees(math.acos(zc)):.0f} deg): no grasp"
+    if width is None:
+        return [], f"part {part!r} is not graspable (no grasp width)"
+    # closing directions: the part's z symmetry (upright only) and the gripper's own pi symmetry
+    order = geom.z_symmetry_order if mode == "top" else 1
+    n_axes = 8 if order == 0 else max(1, order)
+    step = (2 * math.pi / n_axes) if order != 0 else math.pi / 8
+    if mode == "top" and order in (2,):
+        n_axes = 1  # pi symmetry of the part = the gripper's own
+    position = S.p.copy()
+    if mode == "side":  # keep the fingertips off the table
+        position[2] = max(position[2], FINGERTIP_BELOW_TCP + 0.006)
+    out = []
+    for k in range(n_axes):
+        a = k * step
+        c = np.array([math.cos(a) * closing[0] - math.sin(a) * closing[1],
+                      math.sin(a) * closing[0] + math.cos(a) * closing[1], 0.0])
+        for sign in (1.0, -1.0):
+            out.append((_tcp_frame(position, sign * c), float(width), mode))
+    return out, ""
+
+
+class Grasp:
+    name: ClassVar[str] = "GRASP"
+
+    @dataclass(frozen=True)
+    class Params:
+        part: str
+        site: str = "grasp"
+        force: float | None = None  # N; None = the workcell's grasp_force
+        approach: float | None = None  # m above the grasp pose; None = per part kind
+        lift: float = 0.08  # m
+        approach_speed: float = 0.05  # m/s
+        width_tol: float = 0.006  # m: |measured - expected span| allowed after closing
+        slip_tol: float = 0.005  # m: the part may move this much in the hand while lifting
+
+    Params: ClassVar[type]
+
+    # ------------------------------------------------------------------ planning the grasp
+    def _plan(self, ctx, params) -> tuple[GraspPlan | None, list[Violation]]:
+        mo = services_of(ctx)
+        if mo is None:
+            return None, missing_services()
+        task = ctx.task
+        if params.part not in task.movable_parts:
+            return None, [Violation("precondition", f"{params.part!r} is not a movable part of {task.name!r}")]
+        held = ctx.world.state.held
+        if held is not None:
+            return None, [Violation("gripper_not_empty", f"the gripper already holds {held!r}")]
+        missing = [d for d in task.prerequisites(params.part) if d not in ctx.world.state.done]
+        if missing:
+            return None, [Violation("dependencies", f"{params.part!r} needs {', '.join(missing)} first")]
+        if params.part in ctx.world.state.done:
+            return None, [Violation("precondition", f"{params.part!r} is already assembled")]
+        mo.sync(ctx.world, ctx.backend)
+        cands, why = grasp_candidates(ctx, params.part, params.site)
+        if not cands:
+            return None, [Violation("grasp_pose", why)]
+        kind = task.part(params.part).cad.kind
+        approach = params.approach if params.approach is not None else APPROACH_BY_KIND.get(kind, DEFAULT_APPROACH)
+        fingers = [(f, params.part) for f in mo.collision.finger_links]
+        last = [Violation("no_ik", "no grasp candidate")]
+        for tcp, width, mode in cands:
+            if width > ctx.task.workcell.gripper.max_width - 0.01:
+                last = [Violation("grasp_pose", f"span {width * 1000:.0f} mm exceeds the gripper")]
+                continue
+            pre_z = max(tcp.p[2] + approach, self._clear_height(ctx, params.part, tcp.p) + 0.03)
+            pre = Pose((float(tcp.p[0]), float(tcp.p[1]), float(pre_z)), tcp.orientation)
+            a = mo.ik(ctx.backend, pre)
+            if not a.ok:
+                last = [Violation(a.reason, f"pre-grasp: {a.message}")]
+                continue
+            g = mo.ik(ctx.backend, tcp, seed=a.solutions[0], width=self._open_width(ctx, width),
+                      allow=tuple(fingers))
+            if not g.ok:
+                last = [Violation(g.reason, f"grasp pose: {g.message}")]
+                continue
+            return GraspPlan(tcp, pre, a.solutions[0], g.solutions[0], width, mode), []
+        return None, last
+
+    @staticmethod
+    def _open_width(ctx, width: float) -> float:
+        return min(ctx.task.workcell.gripper.max_width, width + OPEN_MARGIN)
+
+    @staticmethod
+    def _clear_height(ctx, part: str, xy: np.ndarray, radius: float = 0.12) -> float:
+        """TCP height at which the fingertips clear every other movable part near ``xy``."""
+        top = 0.0
+        for other in ctx.task.movable_parts:
+            if other == part or other == ctx.world.state.held:
+                continue
+            P = ctx.world.part_pose(other)
+            if np.linalg.norm(P.p[:2] - xy[:2]) > radius:
+                continue
+            V = P.transform_points(np.concatenate(ctx.task.geometry(other).collision))
+            top = max(top, float(V[:, 2].max()))
+        return top + FINGERTIP_BELOW_TCP
+
+    def preconditions(self, ctx, params) -> list[Violation]:
+        return self._plan(ctx, params)[1]
+
+    # ------------------------------------------------------------------ execution
+    def execute(self, ctx, params) -> SkillRun:
+        plan, violations = self._plan(ctx, params)
+        if violations:
+            return SkillResult.from_violations(violations)
+        be, mo = ctx.backend, ctx.motion
+        g = ctx.task.workcell.gripper
+        force = g.grasp_force if params.force is None else params.force
+        try:
+            be.gripper_command(self._open_width(ctx, plan.width), force)
+            r = yield from plan_and_execute(ctx, (plan.q_pre,))
+            if not r.ok:
+                return r
+            yield from wait(10)
+            be.tare_wrench()
+            m = yield from linear(be, plan.tcp, speed=params.approach_speed,
+                                  guard=ForceGuard(threshold=10.0))
+            if m.outcome is MoveOutcome.FORCE_GUARD:
+                return SkillResult.failure("collision", f"unexpected contact on approach ({m.peak_force:.1f} N)")
+            if m.outcome is not MoveOutcome.REACHED:
+                return SkillResult.failure("no_ik" if m.outcome is MoveOutcome.NO_IK else "tracking_error",
+                                           f"approach ended {m.outcome.value}")
+            be.gripper_command(0.0, force)
+            prev = be.gripper_width()
+            for k in range(80):  # close until the fingers stop (at most 0.64 s)
+                yield
+                w = be.gripper_width()
+                if k > 15 and abs(w - prev) < 2e-5:
+                    break
+                prev = w
+            width = be.gripper_width()
+            if abs(width - plan.width) > params.width_tol:
+                be.gripper_command(self._open_width(ctx, plan.width), force)
+                yield from wait(20)
+                return SkillResult.failure("grasp_missed", f"fingers closed to {width * 1000:.1f} mm, "
+                                           f"expected {plan.width * 1000:.1f} mm", width=width)
+            ctx.world.refresh([params.part])
+            tcp0 = be.ee_pose()
+            in_hand0 = tcp0.inverse() @ ctx.world.part_pose(params.part)
+            z0 = ctx.world.part_pose(params.part).p[2]
+            up = Pose(tuple((tcp0.p + [0, 0, params.lift]).tolist()), tcp0.orientation)
+            m = yield from linear(be, up, speed=0.1)
+            yield from wait(10)
+            ctx.world.refresh([params.part])
+            tcp1 = be.ee_pose()
+            pose1 = ctx.world.part_pose(params.part)
+            rose = pose1.p[2] - z0
+            drift = (tcp1.inverse() @ pose1).distance_to(in_hand0)[0]
+            if rose < (tcp1.p[2] - tcp0.p[2]) - params.slip_tol or drift > params.slip_tol:
+                return SkillResult.failure("grasp_slip", f"part rose {rose * 1000:.1f} mm with the hand "
+                                           f"({(tcp1.p[2] - tcp0.p[2]) * 1000:.1f} mm), moved "
+                                           f"{drift * 1000:.1f} mm in the hand", rose=rose, drift=drift)
+            ctx.world.state.held = params.part
+            mo.attach(params.part, tcp1.inverse() @ pose1)
+            post = self.postconditions(ctx, params)
+            if post:
+                return SkillResult.from_violations(post)
+            return SkillResult.success(f"{plan.mode} grasp of {params.part}", width=be.gripper_width(),
+                                       mode=plan.mode)
+        finally:
+            hold_position(be)
+
+    def postconditions(self, ctx, params) -> list[Violation]:
+        """The part is between the fingers (opening ~ its span) and held above where it was."""
+        if ctx.world.state.held != params.part:
+            return [Violation("grasp_missed", f"{params.part!r} is not held")]
+        mo = services_of(ctx)
+        if mo is None:
+            return missing_services()
+        be = ctx.backend
+        in_hand = be.ee_pose().inverse() @ ctx.world.part_pose(params.part)
+        if mo.tcp_from_held is not None and in_hand.distance_to(mo.tcp_from_held)[0] > params.slip_tol:
+            return [Violation("grasp_slip", "the part moved in the hand")]
+        if be.gripper_width() < 0.002:
+            return [Violation("grasp_missed", "the fingers are closed on nothing")]
+        return []
