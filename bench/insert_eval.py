@@ -1,0 +1,170 @@
+"""INSERT evaluation: % inserted per joint and goal-noise level, learned policy vs scripted.
+
+    python bench/insert_eval.py --methods learned scripted --trials 50 --noise 0 2 4
+
+Each trial is one seeded :class:`skills.insert.env.InsertEnv` set-up (part held by friction above
+its receptacle, goal error of ``noise`` mm per axis and ``noise`` degrees per axis), then the
+INSERT skill runs with the learned policy or the scripted spiral baseline on the *same* seeds.
+Cases: the nine FMB pegs (only the hexagon is seen in training), the Beam and Stool legs and
+feet, and the FMB board rebuilt with 0.5 mm per-side clearance. Writes JSON and a Markdown table
+under ``results/``; ``--merge a.json b.json`` combines runs (e.g. methods run in parallel).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO)) if str(REPO) not in sys.path else None
+
+log = logging.getLogger("bench.insert_eval")
+
+FMB_PEGS = ("hexagon", "star", "squarecircle", "3prong", "circle", "oval", "arch", "doublesquare", "rectangle")
+FURNITURE = (("beam", "leg_1"), ("beam", "foot_1"), ("stool", "leg_1"), ("stool", "foot_1"))
+
+
+def cases(selected: list[str] | None) -> list[dict]:
+    out = [dict(task="fmb", part=p, clearance=None, label=f"fmb/{p}") for p in FMB_PEGS]
+    out += [dict(task=t, part=p, clearance=None, label=f"{t}/{p}") for t, p in FURNITURE]
+    out += [dict(task="fmb", part=p, clearance=0.5, label=f"fmb0.5/{p}") for p in FMB_PEGS]
+    if selected:
+        out = [c for c in out if c["label"] in selected or c["label"].split("/")[0] in selected]
+    return out
+
+
+def run_case(case: dict, methods: list[str], noise_mm: float, seeds: list[int], timeout_s: float,
+             checkpoint: str) -> dict:
+    from arch_bt.skill import run_to_completion
+    from skills.insert.env import EnvWorld, InsertEnv, InsertEnvConfig, default_clearance_mm
+    from skills.insert.scripted import ScriptedInsert
+    from skills.insert.skill import InsertParams, InsertSkill
+
+    cfg = InsertEnvConfig(task=f"tasks/{case['task']}.yaml", part=case["part"], max_seconds=timeout_s,
+                          clearances_mm=None if case["clearance"] is None else (case["clearance"],))
+    cfg = cfg.noise(noise_mm)
+    env = InsertEnv(cfg)
+    skills = {}
+    for m in methods:
+        skills[m] = InsertSkill(strategy=ScriptedInsert()) if m == "scripted" else InsertSkill(checkpoint=checkpoint)
+    res = {m: {"ok": 0, "n": 0, "failures": {}, "seconds": []} for m in methods}
+    try:
+        for s in seeds:
+            for m in methods:
+                env.reset(seed=s)
+                ctx = _Ctx(env.backend, EnvWorld(env), env.task)
+                params = InsertParams(case["part"], goal=env.frames.goal, timeout_s=timeout_s, release=False)
+                r = run_to_completion(skills[m].execute(ctx, params), env.backend,
+                                      max_steps=int(timeout_s * 125) + 50)
+                d = res[m]
+                d["n"] += 1
+                if r.ok:
+                    d["ok"] += 1
+                    d["seconds"].append(round(float(r.details["seconds"]), 3))
+                else:
+                    d["failures"][r.reason] = d["failures"].get(r.reason, 0) + 1
+        clearance = env.clearance_mm
+    finally:
+        env.close()
+    for d in res.values():
+        d["rate"] = d["ok"] / max(1, d["n"])
+        d["mean_seconds"] = round(sum(d["seconds"]) / len(d["seconds"]), 2) if d["seconds"] else None
+        del d["seconds"]
+    return {"case": case["label"], "noise_mm": noise_mm, "noise_deg": noise_mm,
+            "clearance_mm": clearance, "results": res}
+
+
+class _Ctx:
+    def __init__(self, backend, world, task):
+        self.backend, self.world, self.task = backend, world, task
+
+
+def markdown(rows: list[dict], meta: dict) -> str:
+    noises = sorted({r["noise_mm"] for r in rows})
+    methods = sorted({m for r in rows for m in r["results"]}, key=lambda m: (m != "learned", m))
+    labels = list(dict.fromkeys(r["case"] for r in rows))
+    head = "| joint | clearance (mm) | " + " | ".join(f"{m} @ {n:g} mm/{n:g}°" for n in noises for m in methods) + " |"
+    lines = [f"# INSERT: % inserted ({meta.get('trials')} seeded trials per cell)", "",
+             f"Command: `{meta.get('command')}`", "", head,
+             "|" + "---|" * (2 + len(noises) * len(methods))]
+    for lab in labels:
+        cells, clr = [], ""
+        for n in noises:
+            row = next((r for r in rows if r["case"] == lab and r["noise_mm"] == n), None)
+            if row:
+                clr = f"{row['clearance_mm']:g}"
+            for m in methods:
+                d = row["results"].get(m) if row else None
+                if d is None:
+                    cells.append("–")
+                else:
+                    txt = f"{100 * d['rate']:.0f}"
+                    if n > 0 and row["clearance_mm"] < n and len(methods) > 1 and m == "learned":
+                        other = [row["results"][o]["rate"] for o in methods if o != m and o in row["results"]]
+                        if other and d["rate"] > max(other):
+                            txt = f"**{txt}**"
+                    cells.append(txt)
+        lines.append(f"| {lab} | {clr} | " + " | ".join(cells) + " |")
+    lines += ["", "Bold: learned beats scripted where the goal error exceeds the clearance. "
+              "Failure reasons per cell are in the JSON."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--methods", nargs="+", default=["learned", "scripted"], choices=["learned", "scripted"])
+    ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--seed0", type=int, default=20_000)
+    ap.add_argument("--noise", nargs="+", type=float, default=[0.0, 2.0, 4.0])
+    ap.add_argument("--cases", nargs="*", default=None, help="labels (fmb/hexagon) or groups (fmb, beam, fmb0.5)")
+    ap.add_argument("--timeout", type=float, default=10.0, help="s per attempt")
+    ap.add_argument("--checkpoint", default=str(REPO / "checkpoints" / "insert" / "insert_hexagon.zip"))
+    ap.add_argument("--out", default=str(REPO / "results" / "insert_eval.json"))
+    ap.add_argument("--merge", nargs="+", default=None, help="combine these JSONs into --out instead")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    command = "python bench/insert_eval.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    if args.merge:
+        rows: dict = {}
+        metas = []
+        for f in args.merge:
+            doc = json.loads(Path(f).read_text())
+            metas.append(doc["meta"])
+            for r in doc["rows"]:
+                key = (r["case"], r["noise_mm"])
+                rows.setdefault(key, {**r, "results": {}})["results"].update(r["results"])
+        meta = {"command": command, "merged": metas, "trials": metas[0].get("trials")}
+        doc = {"meta": meta, "rows": list(rows.values())}
+    else:
+        import torch
+
+        torch.set_num_threads(1)
+        seeds = list(range(args.seed0, args.seed0 + args.trials))
+        meta = {"command": command, "trials": args.trials, "seeds": [seeds[0], seeds[-1]],
+                "timeout_s": args.timeout, "checkpoint": str(Path(args.checkpoint).relative_to(REPO))
+                if Path(args.checkpoint).is_relative_to(REPO) else args.checkpoint}
+        doc = {"meta": meta, "rows": []}
+        t0 = time.perf_counter()
+        for case in cases(args.cases):
+            for n in args.noise:
+                row = run_case(case, args.methods, n, seeds, args.timeout, args.checkpoint)
+                doc["rows"].append(row)
+                log.info("%-20s %g mm: %s  (%.0f s)", row["case"], n,
+                         {m: f"{100 * d['rate']:.0f}% {d['failures']}" for m, d in row["results"].items()},
+                         time.perf_counter() - t0)
+                meta["wall_s"] = round(time.perf_counter() - t0, 1)
+                out.write_text(json.dumps(doc, indent=1))
+    out.write_text(json.dumps(doc, indent=1))
+    out.with_suffix(".md").write_text(markdown(doc["rows"], doc["meta"]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

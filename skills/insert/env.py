@@ -1,0 +1,355 @@
+"""Gymnasium environment for the learned INSERT primitive (PyBullet, 125 Hz control).
+
+One episode: the part is already held by friction above its receptacle (set-up: the arm is put
+at its start joints and :meth:`PyBulletBackend.spawn_in_hand` closes the fingers on the part;
+nothing is placed after that), and the policy must push it home. The goal the policy is given,
+``g``, is the true goal perturbed by a pose-estimation error; the start pose is taken above
+``g``, as the MOVE primitive would have left it.
+
+Domain randomization per episode: hole clearance (one of several receptacle builds, the others
+parked far away at set-up), part and receptacle friction, part mass, goal error, F/T noise and
+the grasp offset in the hand. The scene is built once per environment (one PyBullet client);
+resets restore a saved state instead of rebuilding.
+
+Reward (per policy step): minus the distance of the part (its tip) from the true goal, in units
+of 5 cm, as in the paper, plus three shaping terms, each justified where it is computed.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pybullet as p
+
+from arch_bt.backends.pybullet import PyBulletBackend
+from arch_bt.cad.registry import CAD_KINDS, build_part
+from arch_bt.geometry import Pose, rpy_to_quat
+from arch_bt.tasks import TaskSpec, load_task
+from skills.insert.controller import (ACTION_DIM, ControllerConfig, TwistController, compose_action,
+                                     rotvec_to_matrix)
+from skills.insert.observation import (OBS_DIM, InsertFrames, build_observation, insertion_error,
+                                       wrench_in_goal)
+
+log = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parents[2]
+PARK = np.array([3.0, 3.0, 0.0])  # where unused receptacle builds wait (set-up only)
+
+
+@dataclass(frozen=True)
+class InsertEnvConfig:
+    task: str = "tasks/fmb.yaml"  # relative to the repository root, or absolute
+    part: str = "hexagon"
+    goal_noise_m: float = 0.003  # per-axis uniform translation error of g
+    goal_noise_deg: float = 3.0  # per-axis uniform rotation error of g (roll, pitch, yaw)
+    clearances_mm: tuple[float, ...] | None = (0.5, 1.0, 1.5, 2.0)  # None: the task's build
+    friction_range: tuple[float, float] = (0.5, 1.0)
+    mass_scale_range: tuple[float, float] = (0.7, 1.5)
+    ft_noise_force: float = 0.3  # N, white noise on the observed force
+    ft_noise_torque: float = 0.01  # N m
+    grasp_offset_m: float = 0.001  # along the finger pads (shifts the tip sideways, unseen)
+    grasp_offset_z_m: float = 0.002  # along the part's z (gripped higher or lower)
+    grasp_tilt_deg: float = 0.5  # about the finger-closing axis (0.5 deg = 0.65 mm at a peg tip)
+    start_height: tuple[float, float] = (0.003, 0.012)  # m, tip above g's opening
+    start_lateral_m: float = 0.001  # m, how far MOVE may leave the tip from above g
+    max_seconds: float = 6.0
+    action_repeat: int = 2  # control steps per policy step (policy at 62.5 Hz)
+    jam_force: float = 35.0  # N, sustained force norm that ends the attempt (grasp slips ~32 N)
+    jam_steps: int = 5  # control steps above jam_force
+    residual: bool = True  # the action is a residual on controller.nominal_action (see there)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+    def __post_init__(self) -> None:
+        def bad(msg: str) -> None:
+            raise ValueError(f"InsertEnvConfig: {msg}")
+        if self.goal_noise_m < 0 or self.goal_noise_deg < 0:
+            bad("goal noise must be >= 0")
+        if self.clearances_mm is not None and (not self.clearances_mm or
+                                               any(not 0 <= c < 5 for c in self.clearances_mm)):
+            bad(f"clearances_mm must be a non-empty list in [0, 5) mm, got {self.clearances_mm}")
+        for name in ("friction_range", "mass_scale_range", "start_height"):
+            lo, hi = getattr(self, name)
+            if not 0 <= lo <= hi:
+                bad(f"{name} must be 0 <= lo <= hi, got {(lo, hi)}")
+        if self.action_repeat < 1 or self.max_seconds <= 0 or self.jam_force <= 0:
+            bad("action_repeat >= 1, max_seconds > 0 and jam_force > 0 are required")
+
+    def noise(self, mm: float) -> "InsertEnvConfig":
+        """The same configuration at goal noise ``mm`` mm and ``mm`` degrees."""
+        return replace(self, goal_noise_m=mm / 1000.0, goal_noise_deg=float(mm))
+
+
+def resolve_task(path: str) -> TaskSpec:
+    pth = Path(path)
+    return load_task(pth if pth.is_absolute() else REPO / pth)
+
+
+def clearance_side(task: TaskSpec, part: str) -> str:
+    """The part whose CAD has the joint's ``clearance_mm`` (the receptacle, or the part itself
+    for a foot sliding onto a leg)."""
+    for name in (task.part(part).goal.receptacle, part):
+        if "clearance_mm" in CAD_KINDS[task.part(name).cad.kind].params:
+            return name
+    raise ValueError(f"no clearance parameter on the joint of {part!r}")
+
+
+def default_clearance_mm(task: TaskSpec, name: str) -> float:
+    spec = task.part(name)
+    accepted = CAD_KINDS[spec.cad.kind].params
+    return float(dict(spec.cad.params).get("clearance_mm", accepted["clearance_mm"].default))
+
+
+class InsertEnv(gym.Env):
+    """Hold ``part`` above its receptacle and insert it at an estimated goal."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: InsertEnvConfig | None = None, task: TaskSpec | None = None):
+        super().__init__()
+        self.config = cfg = config or InsertEnvConfig()
+        self.task = task if task is not None else resolve_task(cfg.task)
+        t = self.task
+        spec = t.part(cfg.part)
+        if spec.fixed or spec.goal is None:
+            raise ValueError(f"part {cfg.part!r} of task {t.name!r} is fixed; it is not inserted")
+        self.part = cfg.part
+        self.geometry = t.geometry(cfg.part)
+        self.true_goal = t.goal_pose(cfg.part)
+        self.tolerances = spec.tolerances
+        self.observation_space = gym.spaces.Box(-50.0, 50.0, (OBS_DIM,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self.max_policy_steps = int(round(cfg.max_seconds / t.workcell.physics.control_dt / cfg.action_repeat))
+        self.backend = PyBulletBackend(t.workcell)
+        try:
+            self._build_scene()
+        except BaseException:
+            self.backend.close()
+            raise
+        self.frames: InsertFrames | None = None
+        self.controller: TwistController | None = None
+        self._prev_action = np.zeros(ACTION_DIM)
+        self._steps = 0
+        self._jam = 0
+        self.last_info: dict = {}
+
+    # ------------------------------------------------------------------ scene (once)
+    def _build_scene(self) -> None:
+        t, cfg, be = self.task, self.config, self.backend
+        recep = t.part(self.part).goal.receptacle
+        side = clearance_side(t, self.part)
+        self._recep_pose = t.world_pose(recep)  # a movable receptacle stands assembled (fixed)
+        clearances = cfg.clearances_mm
+        self._variants: list[str] = []
+        if side == recep:
+            rspec = t.part(recep)
+            builds = [None] if clearances is None else list(clearances)
+            for k, c in enumerate(builds):
+                geom = t.geometry(recep) if c is None else build_part(
+                    rspec.cad.kind, {**dict(rspec.cad.params), "clearance_mm": float(c)}, None)
+                name = f"{recep}#{k}"
+                be.add_part(name, geom, self._recep_pose if k == 0 else Pose(tuple(PARK + [k, 0, 0])),
+                            fixed=True, friction=rspec.friction)
+                self._variants.append(name)
+            self._clearances = [default_clearance_mm(t, recep) if c is None else float(c) for c in builds]
+            part_geom = self.geometry
+        else:  # the hole is in the part itself: one build, at the first listed clearance
+            be.add_part(f"{recep}#0", t.geometry(recep), self._recep_pose, fixed=True,
+                        friction=t.part(recep).friction)
+            self._variants.append(f"{recep}#0")
+            c = default_clearance_mm(t, self.part) if clearances is None else float(clearances[0])
+            pspec = t.part(self.part)
+            part_geom = build_part(pspec.cad.kind, {**dict(pspec.cad.params), "clearance_mm": c}, None)
+            self._clearances = [c]
+            self.geometry = part_geom
+        spec = t.part(self.part)
+        self._park_part = Pose((0.2, -0.55, 0.6))
+        be.add_part(self.part, part_geom, self._park_part, density=spec.density, friction=spec.friction)
+        uid = be.body_uid(self.part)
+        self._mass0 = p.getDynamicsInfo(uid, -1, physicsClientId=be.client_id)[0]
+        # a start configuration near the receptacle to seed IK
+        frames = InsertFrames.for_part(self.true_goal, self.geometry, spec.goal.depth)
+        tcp = frames.tcp_for_part_pose(self.true_goal @ Pose((0, 0, spec.goal.depth + 0.01)))
+        q = be.solve_ik(tcp, seed=np.array(t.workcell.robot.home), restarts=8)
+        if q is None:
+            raise ValueError(f"no IK above the goal of {self.part!r}")
+        self._q_seed = q
+        be.reset_robot(q)
+        be.step(1)
+        self._base_state = be.save_state()
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        cfg, be, t = self.config, self.backend, self.task
+        spec = t.part(self.part)
+        for _ in range(5):  # IK may (rarely) fail for a sampled start: resample
+            be.restore_state(self._base_state)
+            k = int(rng.integers(len(self._variants)))
+            for i, name in enumerate(self._variants):
+                be.reset_body_pose(name, self._recep_pose if i == k else Pose(tuple(PARK + [i, 0, 0])))
+            self.clearance_mm = self._clearances[k]
+            self._active = self._variants[k]
+            self._randomize_dynamics(rng)
+            goal = self._perturbed_goal(rng)
+            self.frames = InsertFrames.for_part(goal, self.geometry, spec.goal.depth)
+            h = rng.uniform(*cfg.start_height)
+            lat = rng.uniform(-cfg.start_lateral_m, cfg.start_lateral_m, 2)
+            start_part = goal @ Pose((lat[0], lat[1], spec.goal.depth + h))
+            tcp = self.frames.tcp_for_part_pose(start_part)
+            q = be.solve_ik(tcp, seed=self._q_seed, restarts=2, rng=np.random.default_rng(int(rng.integers(1 << 31))))
+            if q is not None:
+                break
+        else:
+            raise RuntimeError(f"no IK for any sampled start of {self.part!r}")
+        be.reset_robot(q)
+        be.spawn_in_hand(self.part, self.frames.tcp_from_part @ self._grasp_offset(rng), close_s=0.2)
+        be.step(4)
+        be.tare_wrench()
+        self.controller = TwistController(be, self.frames.goal, self.frames.tcp_from_tip, cfg.controller)
+        self._prev_action = np.zeros(ACTION_DIM)
+        self._steps = 0
+        self._jam = 0
+        self._tcp_from_part0 = be.ee_pose().inverse() @ be.body_pose(self.part)
+        obs = self._observe(rng)
+        err = self._error()
+        self.last_info = {"clearance_mm": self.clearance_mm, "remaining": err.remaining,
+                          "lateral": err.lateral}
+        return obs, dict(self.last_info)
+
+    def step(self, action):
+        cfg, be = self.config, self.backend
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        cmd = compose_action(self._last_obs, a) if cfg.residual else a
+        reason = ""
+        peak = 0.0
+        for _ in range(cfg.action_repeat):
+            wg = wrench_in_goal(self.frames, be.wrench())
+            if not self.controller.apply(cmd, wg):
+                reason = "no_ik"
+                break
+            be.step()
+            f = float(np.linalg.norm(be.wrench()[:3]))
+            peak = max(peak, f)
+            self._jam = self._jam + 1 if f > cfg.jam_force else 0
+            if self._jam >= cfg.jam_steps:
+                reason = "jam"
+                break
+        self._steps += 1
+        err = self._error()
+        slipped = self._slipped()
+        if slipped and not reason:
+            reason = "slip"
+        success = err.within(self.tolerances) and not reason
+        dist = float(np.linalg.norm((self.true_goal @ self.frames.tip).p -
+                                    (be.body_pose(self.part) @ self.frames.tip).p))
+        # The paper's objective: minus the distance to the goal (units of 5 cm, ~[-1.5, 0]).
+        reward = -dist / 0.05
+        # Shaping 1: orientation is part of "pose"; weight 1 tolerance-angle ~ 0.02 (small).
+        reward -= 0.02 * min(err.angle / self.tolerances.angle, 5.0)
+        # Shaping 2: pushing harder than the controller's limit risks slipping the grasp.
+        reward -= 0.05 * max(0.0, peak - cfg.controller.force_limit_z) / cfg.controller.force_limit_z
+        terminated = success or bool(reason)
+        if success:
+            reward += 10.0  # Shaping 3: a clear terminal bonus for a finished insertion
+        elif reason:
+            # A failed attempt counts as staying where it is until the time limit, so ending
+            # an episode early by jamming is never cheaper than trying.
+            reward += (reward - 1.0) * max(0, self.max_policy_steps - self._steps)
+        truncated = not terminated and self._steps >= self.max_policy_steps
+        self._prev_action = cmd
+        obs = self._observe(self.np_random)
+        self.last_info = {"success": bool(success), "reason": reason or ("timeout" if truncated else ""),
+                          "remaining": err.remaining, "lateral": err.lateral, "angle": err.angle,
+                          "clearance_mm": self.clearance_mm, "peak_force": peak,
+                          "is_success": bool(success)}
+        return obs, float(reward), bool(terminated), bool(truncated), dict(self.last_info)
+
+    def close(self) -> None:
+        if getattr(self, "backend", None) is not None:
+            self.backend.close()
+
+    # ------------------------------------------------------------------ helpers
+    def _observe(self, rng: np.random.Generator) -> np.ndarray:
+        cfg = self.config
+        w = self.backend.wrench().copy()
+        w[:3] += rng.normal(0.0, cfg.ft_noise_force, 3)
+        w[3:] += rng.normal(0.0, cfg.ft_noise_torque, 3)
+        self._last_obs = build_observation(self.backend, self.frames, w, self._prev_action)
+        return self._last_obs
+
+    def _error(self):
+        return insertion_error(self.backend.body_pose(self.part), self.true_goal, self.frames.tip,
+                               self.geometry.z_symmetry_order)
+
+    def _slipped(self) -> bool:
+        now = self.backend.ee_pose().inverse() @ self.backend.body_pose(self.part)
+        dt, dr = now.distance_to(self._tcp_from_part0)
+        return dt > 0.005 or dr > np.radians(8.0)
+
+    def _perturbed_goal(self, rng: np.random.Generator) -> Pose:
+        cfg = self.config
+        dp = rng.uniform(-cfg.goal_noise_m, cfg.goal_noise_m, 3)
+        dr = np.radians(rng.uniform(-cfg.goal_noise_deg, cfg.goal_noise_deg, 3))
+        # error applied in the goal frame about the goal tip (a pose estimate that is off)
+        tip = self.geometry.sites["tip"]
+        err = Pose(tuple(dp.tolist()), tuple(rpy_to_quat(*dr).tolist()))
+        return self.true_goal @ tip @ err @ tip.inverse()
+
+    def _grasp_offset(self, rng: np.random.Generator) -> Pose:
+        """Part frame offset inside the nominal grasp (expressed in the part frame): along the
+        part's z (gripped higher or lower) and along the finger pads (site y), a small tilt about
+        the closing axis (site x)."""
+        cfg = self.config
+        dy = rng.uniform(-cfg.grasp_offset_m, cfg.grasp_offset_m)
+        dz = rng.uniform(-cfg.grasp_offset_z_m, cfg.grasp_offset_z_m)
+        tilt = np.radians(rng.uniform(-cfg.grasp_tilt_deg, cfg.grasp_tilt_deg))
+        return Pose((0.0, float(dy), float(dz)), tuple(rpy_to_quat(tilt, 0.0, 0.0).tolist()))
+
+    def _randomize_dynamics(self, rng: np.random.Generator) -> None:
+        cfg, be = self.config, self.backend
+        cid = be.client_id
+        mu = float(rng.uniform(*cfg.friction_range))
+        mass = self._mass0 * float(rng.uniform(*cfg.mass_scale_range))
+        p.changeDynamics(be.body_uid(self.part), -1, lateralFriction=mu, mass=mass, physicsClientId=cid)
+        p.changeDynamics(be.body_uid(self._active), -1, lateralFriction=float(rng.uniform(*cfg.friction_range)),
+                         physicsClientId=cid)
+
+
+class EnvWorld:
+    """Ground-truth world model of an :class:`InsertEnv` episode (for running the INSERT skill
+    inside it): the receptacle's name maps to whichever clearance build is active."""
+
+    source = "ground_truth"
+
+    def __init__(self, env: InsertEnv):
+        from arch_bt.world import AssemblyState
+
+        self._env = env
+        task = env.task
+        self.state = AssemblyState(done=set(task.prerequisites(env.part)), held=env.part)
+
+    def part_pose(self, name: str) -> Pose:
+        if name == self._env.task.part(self._env.part).goal.receptacle:
+            name = self._env._active
+        return self._env.backend.body_pose(name)
+
+    def refresh(self, names=None) -> None:
+        return None
+
+
+def make_env(config: InsertEnvConfig | None = None, seed: int | None = None):
+    """Factory for vector envs (one PyBullet client each)."""
+    def _init():
+        env = InsertEnv(config)
+        env.reset(seed=seed)
+        return env
+    return _init
+
+
+__all__ = ["EnvWorld", "InsertEnv", "InsertEnvConfig", "make_env", "clearance_side", "default_clearance_mm",
+           "resolve_task", "rotvec_to_matrix"]

@@ -1,0 +1,95 @@
+"""The trained INSERT policy: checkpoint loading and deterministic CPU inference.
+
+A checkpoint is one SB3 PPO zip. The policy's observation normalizer (the running mean and
+variance from training) is stored *inside* that zip as ``insert_normalizer.json`` so the weights
+and their normalizer can never be separated; SB3 ignores the extra member when loading.
+Inference: ``residual = pi((obs - mean) / sqrt(var + eps))`` clipped to [-10, 10] like training,
+mean action (deterministic).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from arch_bt.errors import ArchError
+from skills.insert.observation import OBS_DIM
+
+log = logging.getLogger(__name__)
+
+NORMALIZER_MEMBER = "insert_normalizer.json"
+CLIP_OBS = 10.0
+EPS = 1e-8
+
+
+class PolicyLoadError(ArchError):
+    """A policy checkpoint is missing, unreadable or not an INSERT policy."""
+
+
+def save_policy(model, mean: np.ndarray, var: np.ndarray, path: str | Path, meta: dict | None = None) -> Path:
+    """Write ``model`` (SB3) and its normalizer into one zip at ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(str(path))
+    norm = {"obs_dim": OBS_DIM, "mean": np.asarray(mean, float).tolist(),
+            "var": np.asarray(var, float).tolist(), "clip": CLIP_OBS, "meta": meta or {}}
+    with zipfile.ZipFile(path, "a") as z:
+        z.writestr(NORMALIZER_MEMBER, json.dumps(norm))
+    return path
+
+
+@dataclass
+class InsertPolicy:
+    """Deterministic INSERT policy: ``act(obs (OBS_DIM,)) -> residual action (6,)``."""
+
+    path: Path
+    model: object  # stable_baselines3.PPO
+    mean: np.ndarray  # (OBS_DIM,)
+    std: np.ndarray  # (OBS_DIM,)
+    meta: dict
+
+    @staticmethod
+    def load(path: str | Path) -> "InsertPolicy":
+        path = Path(path)
+        if not path.is_file():
+            raise PolicyLoadError(f"INSERT policy checkpoint not found: {path}")
+        try:
+            with zipfile.ZipFile(path) as z:
+                names = z.namelist()
+                if NORMALIZER_MEMBER not in names:
+                    raise PolicyLoadError(f"{path}: not an INSERT policy checkpoint "
+                                          f"(no {NORMALIZER_MEMBER}; members: {', '.join(names)})")
+                norm = json.loads(z.read(NORMALIZER_MEMBER))
+        except zipfile.BadZipFile as e:
+            raise PolicyLoadError(f"{path}: corrupt INSERT policy checkpoint (not a zip: {e})") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise PolicyLoadError(f"{path}: corrupt normalizer {NORMALIZER_MEMBER}: {e}") from None
+        mean, var = np.asarray(norm.get("mean", []), float), np.asarray(norm.get("var", []), float)
+        if mean.shape != (OBS_DIM,) or var.shape != (OBS_DIM,):
+            raise PolicyLoadError(f"{path}: normalizer has shape {mean.shape}/{var.shape}, "
+                                  f"expected ({OBS_DIM},)")
+        import torch
+        from stable_baselines3 import PPO
+
+        torch.set_num_threads(1)
+        try:
+            model = PPO.load(str(path), device="cpu")
+        except Exception as e:  # noqa: BLE001 - SB3 raises many kinds for a damaged file
+            raise PolicyLoadError(f"{path}: could not load the PPO model: {type(e).__name__}: {e}") from None
+        shape = model.observation_space.shape
+        if shape != (OBS_DIM,) or model.action_space.shape != (6,):
+            raise PolicyLoadError(f"{path}: policy spaces {shape}->{model.action_space.shape}, "
+                                  f"expected ({OBS_DIM},)->(6,)")
+        return InsertPolicy(path, model, mean, np.sqrt(var + EPS), dict(norm.get("meta", {})))
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip((np.asarray(obs, float) - self.mean) / self.std, -CLIP_OBS, CLIP_OBS).astype(np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        a, _ = self.model.predict(self.normalize(obs), deterministic=True)
+        return np.asarray(a, float)

@@ -1,0 +1,218 @@
+"""INSERT(o, g): push the held part ``o`` home at the estimated goal ``g`` (arch_bt/skill.py).
+
+The strategy is a small object with ``act(obs) -> action`` and a ``residual`` flag: the learned
+:class:`~skills.insert.policy.InsertPolicy` (loaded once, CPU, deterministic) or the scripted
+:class:`~skills.insert.scripted.ScriptedInsert` baseline. Both see the observation of
+:mod:`skills.insert.observation` and drive :class:`~skills.insert.controller.TwistController`,
+exactly as in training.
+
+Outcome per control step, checked in this order: a sustained force above ``jam_force``
+-> failure ``jam``; no IK -> ``no_ik``; the fingers closing on nothing -> ``slip``; depth,
+lateral offset and alignment within the part's task tolerances -> success; ``timeout_s``
+elapsed -> ``timeout``.
+
+Who releases: INSERT does. After a success it marks ``o`` done, opens the gripper and retreats
+``retreat`` m straight up (as the paper's primitive ends with an empty hand); ``held`` is
+cleared once the fingers are open. With ``release=False`` it stops holding the part in place
+and ``held`` stays ``o``, for callers that want to inspect the joint first.
+
+Precondition on the start: the tip must be at a pre-insert pose above g (within
+``start_lateral`` of g's axis and at most ``start_height`` above the opening); the MOVE primitive
+gets it there (:func:`pre_insert_tcp` gives that pose).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from arch_bt.geometry import Pose
+from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
+from skills.insert.controller import ControllerConfig, TwistController, compose_action
+from skills.insert.observation import InsertFrames, build_observation, insertion_error
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "insert" / "insert_hexagon.zip"
+
+
+@dataclass(frozen=True)
+class InsertParams:
+    part: str
+    goal: Pose | None = None  # estimated goal pose of the part; None: from the world model
+    timeout_s: float = 10.0
+    jam_force: float = 35.0  # N, force norm sustained for jam_steps control steps
+    jam_steps: int = 5
+    release: bool = True
+    retreat: float = 0.05  # m straight up after releasing
+    start_lateral: float = 0.005  # m
+    start_height: float = 0.030  # m
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.part, str) or not self.part:
+            raise ValueError(f"INSERT: part must be a part name, got {self.part!r}")
+        if self.timeout_s <= 0 or self.jam_force <= 0 or self.jam_steps < 1:
+            raise ValueError("INSERT: timeout_s > 0, jam_force > 0 and jam_steps >= 1 are required, got "
+                             f"{self.timeout_s}, {self.jam_force}, {self.jam_steps}")
+
+
+def estimated_goal(ctx: SkillContext, part: str) -> Pose:
+    """The goal of ``part`` carried by the world model's estimate of its receptacle."""
+    task = ctx.task
+    recep = task.part(part).goal.receptacle
+    nominal = task.world_pose(recep)
+    return ctx.world.part_pose(recep) @ nominal.inverse() @ task.goal_pose(part)
+
+
+def pre_insert_tcp(task, part: str, goal: Pose, height: float = 0.008) -> Pose:
+    """TCP pose that holds ``part`` (nominal grasp) with its tip ``height`` above g's opening."""
+    geom = task.geometry(part)
+    frames = InsertFrames.for_part(goal, geom, task.part(part).goal.depth)
+    return frames.tcp_for_part_pose(goal @ Pose((0.0, 0.0, frames.depth + height)))
+
+
+class InsertSkill:
+    """The INSERT primitive. ``strategy``: an object with ``act``, ``residual`` and optionally
+    ``reset``; default: the shipped learned policy (loaded here, once)."""
+
+    name: ClassVar[str] = "INSERT"
+    Params: ClassVar[type] = InsertParams
+
+    def __init__(self, strategy=None, checkpoint: str | Path = DEFAULT_CHECKPOINT,
+                 controller: ControllerConfig | None = None, action_repeat: int = 2):
+        if strategy is None:
+            from skills.insert.policy import InsertPolicy  # torch only when a policy is used
+
+            strategy = InsertPolicy.load(checkpoint)
+        self.strategy = strategy
+        self.controller_config = controller or ControllerConfig()
+        self.action_repeat = action_repeat
+
+    # ------------------------------------------------------------------ conditions
+    def preconditions(self, ctx: SkillContext, params: InsertParams) -> list[Violation]:
+        task, state = ctx.task, ctx.world.state
+        out: list[Violation] = []
+        if params.part not in task.parts or task.part(params.part).fixed:
+            return [Violation("unknown_part", f"{params.part!r} is not a movable part of {task.name!r}")]
+        if state.held != params.part:
+            out.append(Violation("not_holding", f"INSERT {params.part}: the gripper holds {state.held!r}"))
+        missing = [p for p in task.prerequisites(params.part) if p not in state.done]
+        if missing:
+            out.append(Violation("prerequisites", f"INSERT {params.part}: not yet assembled: {', '.join(missing)}"))
+        if params.part in state.done:
+            out.append(Violation("already_done", f"{params.part} is already inserted"))
+        if not out:
+            frames = self._frames(ctx, params)
+            rel = frames.goal_tip.inverse() @ frames.estimated_tip(ctx.backend.ee_pose())
+            h = rel.p[2] - frames.depth
+            if np.linalg.norm(rel.p[:2]) > params.start_lateral or not -0.002 < h < params.start_height:
+                out.append(Violation("not_at_pre_insert",
+                                     f"INSERT {params.part}: tip {np.linalg.norm(rel.p[:2]) * 1e3:.1f} mm off "
+                                     f"g's axis and {h * 1e3:.1f} mm above the opening; expected within "
+                                     f"{params.start_lateral * 1e3:.0f} mm and (-2, {params.start_height * 1e3:.0f}) mm"))
+        return out
+
+    def postconditions(self, ctx: SkillContext, params: InsertParams) -> list[Violation]:
+        err = self._true_error(ctx, params.part)
+        if params.part not in ctx.world.state.done or not err.within(ctx.task.part(params.part).tolerances):
+            return [Violation("not_inserted", f"{params.part}: {err.remaining * 1e3:.1f} mm short, "
+                                              f"{err.lateral * 1e3:.1f} mm off, {np.degrees(err.angle):.1f} deg")]
+        return []
+
+    # ------------------------------------------------------------------ execution
+    def execute(self, ctx: SkillContext, params: InsertParams) -> SkillRun:
+        violations = self.preconditions(ctx, params)
+        if violations:
+            return SkillResult.from_violations(violations)
+        be, task = ctx.backend, ctx.task
+        tol = task.part(params.part).tolerances
+        frames = self._frames(ctx, params)
+        ctl = TwistController(be, frames.goal, frames.tcp_from_tip, self.controller_config)
+        if hasattr(self.strategy, "reset"):
+            self.strategy.reset()
+        grasp_width = be.gripper_width()
+        steps_max = int(round(params.timeout_s / be.control_dt))
+        prev = np.zeros(6)
+        cmd = np.zeros(6)
+        jam = 0
+        peak = 0.0
+        try:
+            for _ in range(5):  # settle, then tare the wrist sensor with the part hanging free
+                ctl.hold()
+                yield
+            be.tare_wrench()
+            ctl.reset()
+            for k in range(steps_max):
+                w = be.wrench()
+                f = float(np.linalg.norm(w[:3]))
+                peak = max(peak, f)
+                jam = jam + 1 if f > params.jam_force else 0
+                if jam >= params.jam_steps:
+                    return SkillResult.failure("jam", f"INSERT {params.part}: {f:.0f} N for {jam} steps "
+                                               f"(limit {params.jam_force:.0f} N)", peak_force=peak, steps=k)
+                if be.gripper_width() < grasp_width - 0.004:
+                    return SkillResult.failure("slip", f"INSERT {params.part}: the fingers closed from "
+                                               f"{grasp_width * 1e3:.1f} to {be.gripper_width() * 1e3:.1f} mm",
+                                               steps=k)
+                err = self._true_error(ctx, params.part)
+                if err.within(tol):
+                    ctl.hold()
+                    ctx.world.state.mark_done(params.part)
+                    details = dict(steps=k, seconds=k * be.control_dt, peak_force=peak,
+                                   remaining=err.remaining, lateral=err.lateral, angle=err.angle)
+                    if params.release:
+                        yield from self._release(ctx, params)
+                    return SkillResult.success(f"{params.part} inserted in {k * be.control_dt:.2f} s", **details)
+                if k % self.action_repeat == 0:
+                    obs = build_observation(be, frames, w, prev)
+                    a = self.strategy.act(obs)
+                    cmd = compose_action(obs, a) if self.strategy.residual else np.clip(a, -1, 1)
+                    prev = cmd
+                if not ctl.apply(cmd, np.concatenate([frames.goal.rotation.T @ w[:3],
+                                                      frames.goal.rotation.T @ w[3:]])):
+                    return SkillResult.failure("no_ik", f"INSERT {params.part}: no IK for the next step", steps=k)
+                yield
+            err = self._true_error(ctx, params.part)
+            return SkillResult.failure("timeout", f"INSERT {params.part}: not home after {params.timeout_s:.1f} s "
+                                       f"({err.remaining * 1e3:.1f} mm short, {err.lateral * 1e3:.1f} mm off)",
+                                       peak_force=peak, remaining=err.remaining, lateral=err.lateral)
+        finally:
+            ctl.hold()
+
+    def _release(self, ctx: SkillContext, params: InsertParams):
+        be = ctx.backend
+        g = be.workcell.gripper if hasattr(be, "workcell") else None
+        be.gripper_command(g.max_width if g else 0.08, g.grasp_force if g else 30.0)
+        for _ in range(int(round(0.4 / be.control_dt))):
+            yield
+        ctx.world.state.held = None
+        start = be.ee_pose()
+        q = be.joint_positions()
+        n = max(1, int(round(params.retreat / 0.1 / be.control_dt)))  # 0.1 m/s
+        for i in range(1, n + 1):
+            target = Pose(tuple((start.p + [0, 0, params.retreat * i / n]).tolist()), start.orientation)
+            q_new = be.solve_ik(target, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=1)
+            if q_new is None:
+                break  # the part is in and released; a short retreat is not a failure
+            q = q_new
+            be.command_joint_positions(q)
+            yield
+
+    def _frames(self, ctx: SkillContext, params: InsertParams) -> InsertFrames:
+        task = ctx.task
+        goal = params.goal if params.goal is not None else estimated_goal(ctx, params.part)
+        return InsertFrames.for_part(goal, task.geometry(params.part), task.part(params.part).goal.depth)
+
+    def _true_error(self, ctx: SkillContext, part: str):
+        """Error of the part (world model's estimate) from the goal carried by the receptacle's
+        pose in the world model (ground truth with GroundTruthWorld)."""
+        goal = estimated_goal(ctx, part)
+        geom = ctx.task.geometry(part)
+        return insertion_error(ctx.world.part_pose(part), goal, geom.sites["tip"], geom.z_symmetry_order)
+
+
+__all__ = ["InsertSkill", "InsertParams", "estimated_goal", "pre_insert_tcp", "DEFAULT_CHECKPOINT"]

@@ -1,0 +1,103 @@
+"""The INSERT training environment: a gymnasium env with honest physics and seeded resets."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from skills.insert.env import InsertEnv, InsertEnvConfig
+
+pytestmark = pytest.mark.sim
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = InsertEnv(InsertEnvConfig(clearances_mm=(1.5, 2.0)))
+    yield e
+    e.close()
+
+
+def test_it_passes_the_gymnasium_env_checker(env):
+    check_env(env, skip_render_check=True)
+
+
+def test_a_seeded_reset_reproduces_the_episode(env):
+    env.reset(seed=7)
+    a = (env.frames.goal, env.clearance_mm, env.backend.body_pose("hexagon"))
+    env.reset(seed=8)
+    env.reset(seed=7)
+    b = (env.frames.goal, env.clearance_mm, env.backend.body_pose("hexagon"))
+    assert a[0] == b[0] and a[1] == b[1]
+    assert a[2].distance_to(b[2])[0] < 1e-4
+
+
+def test_the_goal_error_stays_within_the_configured_bounds(env):
+    for s in range(10):
+        env.reset(seed=s)
+        rel = env.true_goal.inverse() @ env.frames.goal
+        assert np.abs(rel.p).max() < np.sqrt(3) * 0.003 + 0.0031  # about the tip, 75 mm lever
+        assert env.true_goal.distance_to(env.frames.goal)[1] < np.radians(3.0) * np.sqrt(3) + 1e-6
+
+
+def test_the_part_starts_held_by_friction_above_the_opening(env):
+    obs, _ = env.reset(seed=3)
+    h = obs[2] * 0.010
+    cfg = env.config
+    assert cfg.start_height[0] - 0.001 < h < cfg.start_height[1] + 0.001
+    w0 = env.backend.gripper_width()
+    env.step(np.zeros(6))
+    assert abs(env.backend.gripper_width() - w0) < 5e-4  # fingers still on the part
+    assert not env.last_info["success"]
+
+
+def test_with_an_exact_goal_and_a_loose_hole_the_nominal_servo_alone_inserts():
+    e = InsertEnv(replace(InsertEnvConfig().noise(0.0), clearances_mm=(2.0,), grasp_offset_m=0.0,
+                          grasp_tilt_deg=0.0))
+    try:
+        e.reset(seed=0)
+        for _ in range(e.max_policy_steps):
+            _, r, term, trunc, info = e.step(np.zeros(6))
+            if term or trunc:
+                break
+        assert info["success"], info
+        assert r > 5.0  # the terminal bonus
+    finally:
+        e.close()
+
+
+def test_a_goal_far_outside_the_clearance_is_blocked_without_ramming():
+    e = InsertEnv(replace(InsertEnvConfig().noise(0.0), clearances_mm=(1.0,), max_seconds=2.0))
+    try:
+        e.reset(seed=0)
+        e.frames = replace(e.frames, goal=e.frames.goal @ type(e.frames.goal)((0.006, 0.0, 0.0)))
+        e.controller.goal = e.frames.goal
+        e._last_obs = e._observe(e.np_random)
+        peak = 0.0
+        for _ in range(e.max_policy_steps):
+            _, _, term, trunc, info = e.step(np.zeros(6))
+            peak = max(peak, info["peak_force"])
+            if term or trunc:
+                break
+        assert not info["success"] and info["remaining"] > 0.04
+        assert peak < e.config.jam_force  # the force-limited controller presses, never rams
+    finally:
+        e.close()
+
+
+@pytest.mark.parametrize("bad,match", [
+    (dict(goal_noise_m=-1.0), "goal noise"),
+    (dict(clearances_mm=()), "clearances_mm"),
+    (dict(friction_range=(1.0, 0.5)), "friction_range"),
+    (dict(action_repeat=0), "action_repeat"),
+])
+def test_a_bad_config_names_what_was_expected(bad, match):
+    with pytest.raises(ValueError, match=match):
+        InsertEnvConfig(**bad)
+
+
+def test_a_fixed_part_is_refused():
+    with pytest.raises(ValueError, match="fixed"):
+        InsertEnv(InsertEnvConfig(part="board"))
