@@ -1,0 +1,213 @@
+"""The motion primitives in the simulator: each failure reason from a scenario built to cause
+it, halting stops the arm, and GRASP / PLACE / REORIENT succeed by friction and gravity alone."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from arch_bt.backends.scene import build_scene, spawn_items
+from arch_bt.geometry import Pose
+from arch_bt.skill import Outcome, SkillRegistry, SkillRegistryError, run_to_completion
+from arch_bt.spawn import Placement, resting_pose, sample_placements
+from arch_bt.tasks import load_task
+from arch_bt.world import GroundTruthWorld
+from skills.grasp import Grasp
+from skills.motion import MotionContext, MotionServices
+from skills.motion_library import register_motion_skills
+from skills.move import Move
+from skills.place import Place
+from skills.reorient import Reorient
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.sim
+
+DOWN = (np.pi, 0.0, 0.0)  # TCP pointing at the table
+
+
+@lru_cache(maxsize=None)
+def task(name: str = "fmb"):
+    return load_task(REPO / "tasks" / f"{name}.yaml")
+
+
+@lru_cache(maxsize=None)
+def services(name: str = "fmb") -> MotionServices:
+    return MotionServices.build(task(name))
+
+
+def isolated(t, part: str, orientation: str, seed: int) -> dict[str, Placement]:
+    """``part`` alone in the grasp region; the others parked upright in a row at y = -0.62."""
+    items = {i.name: i for i in spawn_items(t)}
+    rng = np.random.default_rng(seed)
+    pl = sample_placements([replace(items[part], orientations=(orientation,))],
+                           t.workcell.grasp_region, rng)[0]
+    out, k = {part: pl}, 0
+    for n in t.movable_parts:
+        if n != part:
+            out[n] = Placement(n, resting_pose(items[n].vertices, "upright", (0.05 + 0.07 * k, -0.62), 0.0),
+                               "upright")
+            k += 1
+    return out
+
+
+@pytest.fixture
+def scene_ctx(request):
+    """(scene, ctx) for FMB with the given (part, orientation, seed) alone in the region."""
+    part, orientation, seed = getattr(request, "param", ("hexagon", "upright", 0))
+    t = task("fmb")
+    scene = build_scene(t, placements=isolated(t, part, orientation, seed), settle_s=0.3)
+    mo = services("fmb")
+    mo.detach()
+    world = GroundTruthWorld(scene.backend)
+    mo.sync(world, scene.backend)
+    yield scene, MotionContext(scene.backend, world, t, mo)
+    mo.detach()
+    scene.close()
+
+
+def test_registry_holds_the_four_primitives_and_refuses_duplicates():
+    reg = register_motion_skills(SkillRegistry())
+    assert reg.names() == ["GRASP", "MOVE", "PLACE", "REORIENT"]
+    with pytest.raises(SkillRegistryError, match="already registered"):
+        register_motion_skills(reg)
+
+
+def test_move_reaches_its_goal(scene_ctx):
+    scene, ctx = scene_ctx
+    goal = Pose.from_xyz_rpy((0.5, 0.15, 0.25), DOWN)
+    r = run_to_completion(Move().execute(ctx, Move.Params(goal)), scene.backend, 2000)
+    assert r.ok, r.message
+    assert scene.backend.ee_pose().distance_to(goal)[0] < 0.005
+
+
+def test_unreachable_goal_is_no_ik_within_50_ms(scene_ctx):
+    scene, ctx = scene_ctx
+    for goal in (Pose.from_xyz_rpy((1.4, 0.0, 0.2), DOWN),  # beyond reach
+                 Pose.from_xyz_rpy((0.0, 0.0, 1.15), DOWN)):  # at the edge, no IK
+        t0 = time.perf_counter()
+        run = Move().execute(ctx, Move.Params(goal))
+        r = run_to_completion(run, scene.backend, 10)
+        assert time.perf_counter() - t0 < 0.05
+        assert r.outcome is Outcome.FAILURE and r.reason == "no_ik", r.message
+
+
+def test_goal_inside_an_obstacle_is_collision_before_any_motion(scene_ctx):
+    scene, ctx = scene_ctx
+    be = scene.backend
+    q0, steps = be.joint_positions(), be.step_count
+    goal = Pose.from_xyz_rpy((0.55, 0.16, 0.02), DOWN)  # inside the board
+    assert [v.reason for v in Move().preconditions(ctx, Move.Params(goal))] == ["collision"]
+    r = run_to_completion(Move().execute(ctx, Move.Params(goal)), be, 10)
+    assert r.reason == "collision"
+    assert be.step_count == steps and np.allclose(be.joint_positions(), q0)
+
+
+def test_an_unmodelled_obstacle_is_a_tracking_error(scene_ctx):
+    """A box exists in physics but not in the collision world: the arm runs into it."""
+    scene, ctx = scene_ctx
+    be = scene.backend
+    from tests.conftest import box_part
+
+    goal = Pose.from_xyz_rpy((0.5, 0.15, 0.25), DOWN)
+    via = ctx.motion.robot.tcp(be.joint_positions()).p * 0.5 + goal.p * 0.5
+    be.add_part("wall", box_part((0.12, 0.12, 0.12)), Pose(tuple(via.tolist())), fixed=True)
+    r = run_to_completion(Move().execute(ctx, Move.Params(goal)), be, 2000)
+    assert r.reason == "tracking_error", r.message
+
+
+def test_halting_a_primitive_stops_the_arm(scene_ctx):
+    scene, ctx = scene_ctx
+    be = scene.backend
+    run = Move().execute(ctx, Move.Params(Pose.from_xyz_rpy((0.5, 0.15, 0.25), DOWN)))
+    moved = False
+    for _ in range(200):
+        next(run)
+        be.step()
+        if np.max(np.abs(be.joint_velocities())) > 0.3:
+            moved = True
+            break
+    assert moved
+    run.close()
+    be.step(40)
+    q = be.joint_positions()
+    be.step(40)
+    assert np.max(np.abs(be.joint_positions() - q)) < 1e-3
+    assert np.max(np.abs(be.joint_velocities())) < 0.02
+
+
+def test_grasp_then_place_an_upright_peg(scene_ctx):
+    scene, ctx = scene_ctx
+    be = scene.backend
+    r = run_to_completion(Grasp().execute(ctx, Grasp.Params("hexagon")), be, 3000)
+    assert r.ok, r.message
+    assert ctx.world.state.held == "hexagon" and ctx.motion.held == "hexagon"
+    assert be.body_pose("hexagon").p[2] > 0.06  # lifted
+    start = scene.placements["hexagon"].pose
+    target = Pose((0.42, -0.22, start.p[2]), start.orientation)
+    r = run_to_completion(Place().execute(ctx, Place.Params("hexagon", target)), be, 3000)
+    assert r.ok, r.message
+    assert ctx.world.state.held is None
+    assert be.body_pose("hexagon").distance_to(target)[0] < 0.005
+
+
+def test_grasp_of_an_assembled_or_held_part_violates_preconditions(scene_ctx):
+    _, ctx = scene_ctx
+    ctx.world.state.done.add("hexagon")
+    assert [v.reason for v in Grasp().preconditions(ctx, Grasp.Params("hexagon"))] == ["precondition"]
+    ctx.world.state.done.clear()
+    ctx.world.state.held = "star"
+    assert [v.reason for v in Grasp().preconditions(ctx, Grasp.Params("hexagon"))] == ["gripper_not_empty"]
+    ctx.world.state.held = None
+
+
+class _ShiftedWorld(GroundTruthWorld):
+    """A world model whose estimate of one part is off by ``shift`` (a bad pose estimate)."""
+
+    def __init__(self, backend, part, shift):
+        super().__init__(backend)
+        self._part, self._shift = part, np.asarray(shift, float)
+
+    def part_pose(self, name):
+        p = super().part_pose(name)
+        if name != self._part:
+            return p
+        return Pose(tuple((p.p + self._shift).tolist()), p.orientation)
+
+
+def test_a_wrong_pose_estimate_is_grasp_missed(scene_ctx):
+    scene, ctx = scene_ctx
+    world = _ShiftedWorld(scene.backend, "hexagon", (0.0, 0.06, 0.0))
+    ctx = MotionContext(scene.backend, world, ctx.task, ctx.motion)
+    r = run_to_completion(Grasp().execute(ctx, Grasp.Params("hexagon")), scene.backend, 3000)
+    assert r.reason == "grasp_missed", r.message
+    assert world.state.held is None
+
+
+def test_a_feeble_grip_is_grasp_slip(scene_ctx):
+    scene, ctx = scene_ctx
+    r = run_to_completion(Grasp().execute(ctx, Grasp.Params("hexagon", force=0.3)), scene.backend, 3000)
+    assert r.reason == "grasp_slip", r.message
+    assert ctx.world.state.held is None
+
+
+def test_foot_before_its_leg_violates_dependencies():
+    t = task("beam")
+    scene = build_scene(t, seed=0, settle_s=0.1)
+    try:
+        ctx = MotionContext(scene.backend, GroundTruthWorld(scene.backend), t, services("beam"))
+        assert [v.reason for v in Grasp().preconditions(ctx, Grasp.Params("foot_1"))] == ["dependencies"]
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("scene_ctx", [("circle", "side", 0)], indirect=True)
+def test_reorient_stands_a_lying_peg_up_in_the_fixture_and_regrasps_it(scene_ctx):
+    scene, ctx = scene_ctx
+    r = run_to_completion(Reorient().execute(ctx, Reorient.Params("circle")), scene.backend, 8000)
+    assert r.ok, r.message
+    assert ctx.world.state.held == "circle"
+    assert scene.backend.body_pose("circle").rotation[2, 2] > np.cos(np.radians(10))
