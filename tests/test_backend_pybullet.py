@@ -135,3 +135,13 @@ def test_unknown_body_and_bad_command_are_clear_errors(backend):
         backend.body_pose("nope")
     with pytest.raises(BackendError, match=r"shape \(7,\)"):
         backend.command_joint_positions(np.zeros(3))
+
+
+def test_an_applied_force_pushes_a_resting_part_through_the_physics(backend):
+    backend.add_part("peg", box_part([0.015, 0.015, 0.05]), Pose((0.5, -0.3, 0.0501)))
+    backend.step(400)  # long enough to fall asleep
+    before = backend.body_pose("peg").p
+    backend.apply_force("peg", np.array([0.0, 30.0, 0.0]), duration_s=0.05)
+    backend.step(60)
+    moved = backend.body_pose("peg").p - before
+    assert moved[1] > 0.005 and abs(moved[0]) < moved[1]

@@ -74,6 +74,7 @@ class PyBulletBackend:
         self._bodies: dict[str, _Body] = {}
         self._names_by_uid: dict[int, str] = {}
         self._steps = 0
+        self._forces: list[list] = []  # [uid, force, remaining substeps]
         ph = workcell.physics
         p.setGravity(0, 0, ph.gravity, physicsClientId=self._cid)
         p.setPhysicsEngineParameter(
@@ -231,11 +232,33 @@ class PyBulletBackend:
             self._apply_commands()
             acc = np.zeros(6)
             for _ in range(sub):
+                self._apply_external_forces()
                 p.stepSimulation(physicsClientId=self._cid)
                 acc += self._raw_wrench()
             a = self.workcell.ft_sensor.filter_alpha
             self._wrench_filtered = (1 - a) * self._wrench_filtered + a * (acc / sub)
             self._steps += 1
+
+    def apply_force(self, name: str, force: np.ndarray, duration_s: float) -> None:
+        """Push a body: ``force`` (N, world frame) at its centre of mass for ``duration_s``.
+        Disturbances and fault injection use it; the force acts through the physics."""
+        force = np.asarray(force, dtype=float)
+        if force.shape != (3,):
+            raise BackendError(f"force must have shape (3,), got {force.shape}")
+        n = max(1, int(round(duration_s / self.workcell.physics.physics_dt)))
+        self._forces.append([self._body(name).uid, force.tolist(), n])
+
+    def _apply_external_forces(self) -> None:
+        if not self._forces:
+            return
+        for item in self._forces:
+            uid, force, _ = item
+            p.changeDynamics(uid, -1, activationState=p.ACTIVATION_STATE_WAKE_UP,
+                             physicsClientId=self._cid)
+            com = p.getBasePositionAndOrientation(uid, physicsClientId=self._cid)[0]
+            p.applyExternalForce(uid, -1, force, com, p.WORLD_FRAME, physicsClientId=self._cid)
+            item[2] -= 1
+        self._forces = [f for f in self._forces if f[2] > 0]
 
     def _apply_commands(self) -> None:
         r = self.workcell.robot
