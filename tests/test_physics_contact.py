@@ -18,6 +18,7 @@ from arch_bt.backends.scene import build_scene
 from arch_bt.geometry import Pose
 from arch_bt.grasp import part_in_tcp, tcp_pose_for_grasp
 from arch_bt.tasks import load_task
+from arch_bt.tasks.joints import joint_clearance
 from skills.cartesian import ForceGuard, MoveOutcome, move_linear
 from tests.conftest import REPO
 
@@ -50,18 +51,6 @@ def _joint_cases():
 
 
 JOINTS = _joint_cases()
-
-
-def _clearance(t, part: str) -> float:
-    """Per-side clearance of the joint: a parameter of whichever side has the hole (the board
-    or base for pegs and legs, the foot itself for a foot sliding onto a leg)."""
-    from arch_bt.cad.registry import CAD_KINDS
-
-    for spec in (t.part(part), t.part(t.part(part).goal.receptacle)):
-        accepted = CAD_KINDS[spec.cad.kind].params
-        if "clearance_mm" in accepted:
-            return dict(spec.cad.params).get("clearance_mm", accepted["clearance_mm"].default) / 1000.0
-    raise AssertionError(f"no clearance parameter for the joint of {part!r}")
 
 
 def push_down(t, part: str, offset_xy=(0.0, 0.0)):
@@ -107,13 +96,13 @@ def test_aligned_part_reaches_goal_depth(tname, part):
     tol = t.part(part).tolerances
     assert result.outcome in (MoveOutcome.FORCE_GUARD, MoveOutcome.REACHED)
     assert remaining < tol.depth, f"stopped {remaining * 1000:.1f} mm short ({result})"
-    assert lateral < _clearance(t, part) + 1e-3
+    assert lateral < joint_clearance(t, part) + 1e-3
 
 
 @pytest.mark.parametrize("tname,part", JOINTS, ids=[f"{a}-{b}" for a, b in JOINTS])
 def test_part_offset_by_twice_the_clearance_is_blocked(tname, part):
     t = task(tname)
-    c = _clearance(t, part)
+    c = joint_clearance(t, part)
     remaining, _, result = push_down(t, part, offset_xy=(2 * c, 0.0))
     assert result.outcome is MoveOutcome.FORCE_GUARD
     depth = t.part(part).goal.depth

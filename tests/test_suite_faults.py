@@ -1,0 +1,89 @@
+"""Faults act through the physics or the robot's beliefs, and are seeded."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from arch_bt.geometry import Pose
+from arch_bt.suite.faults import FaultyBackend, NoisyWorld
+from arch_bt.suite.spec import Fault, PoseNoise
+from arch_bt.tasks import load_task
+from arch_bt.world import AssemblyState, GroundTruthWorld
+from skills.cartesian import move_linear
+from tests.conftest import REPO, box_part
+
+
+@dataclass
+class StaticWorld:
+    poses: dict
+    source: str = "ground_truth"
+    state: AssemblyState = field(default_factory=AssemblyState)
+    refreshed: list = field(default_factory=list)
+
+    def part_pose(self, name):
+        return self.poses[name]
+
+    def refresh(self, names=None):
+        self.refreshed.append(names)
+
+
+def test_pose_noise_is_bounded_seeded_and_redrawn_on_refresh():
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    inner = StaticWorld({"leg_1": Pose((0.5, -0.3, 0.06))})
+    noise = PoseNoise(translation_mm=3.0, rotation_deg=3.0)
+    a = NoisyWorld(inner, noise, np.random.default_rng(1), task)
+    b = NoisyWorld(inner, noise, np.random.default_rng(1), task)
+    pa = a.part_pose("leg_1")
+    assert pa == b.part_pose("leg_1") == a.part_pose("leg_1")  # seeded, stable until refresh
+    dt, dr = pa.distance_to(inner.poses["leg_1"])
+    assert 0 < dt <= 0.003 + 1e-12 and 0 < dr <= math.radians(3.0) + 1e-9
+    a.refresh(["leg_1"])
+    assert a.part_pose("leg_1") != pa and inner.refreshed == [["leg_1"]]
+
+
+def test_insert_fail_shifts_the_receptacle_estimate_for_the_first_attempts_only():
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    base = task.fixed_pose("base")
+    w = NoisyWorld(StaticWorld({"base": base}), PoseNoise(), np.random.default_rng(0), task,
+                   (Fault("insert_fail", part="leg_1", attempts=1),))
+    start = {"skill": "INSERT", "params": {"part": "leg_1"}}
+    w.notify("primitive_start", start)
+    assert w.part_pose("base").p[0] == pytest.approx(base.p[0] + 0.004)  # 4 x 1 mm clearance
+    w.notify("primitive_end", start | {"outcome": "failure"})
+    w.notify("primitive_start", start)
+    assert w.part_pose("base") == base  # the retry sees the true estimate
+
+
+@pytest.mark.sim
+def test_grasp_slip_drops_the_part_through_the_physics(backend):
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    backend.add_part("leg_1", box_part([0.015, 0.015, 0.05]), Pose((0.3, 0.3, 0.05)))
+    move_linear(backend, Pose((0.5, -0.1, 0.3), (1, 0, 0, 0)), speed=0.2)
+    backend.spawn_in_hand("leg_1", Pose((0, 0, 0.02)))
+    world = GroundTruthWorld(backend)
+    fb = FaultyBackend(backend, (Fault("grasp_slip", probability=1.0),),
+                       np.random.default_rng(0), world, task)
+    z0 = backend.body_pose("leg_1").p[2]
+    fb.notify("primitive_end", {"skill": "GRASP", "outcome": "success",
+                                "params": {"part": "leg_1"}})
+    fb.gripper_command(0.0, 30.0)  # a skill re-commanding its force cannot hold during the slip
+    fb.step(100)
+    assert backend.body_pose("leg_1").p[2] < z0 - 0.1  # fell out of the hand
+    assert [e["kind"] for e in fb.log.events] == ["grasp_slip"]
+
+
+@pytest.mark.sim
+def test_a_timed_push_moves_a_resting_part(backend):
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    backend.add_part("leg_1", box_part([0.015, 0.015, 0.06]), Pose((0.5, -0.3, 0.0601)))
+    fb = FaultyBackend(backend, (Fault("push", part="leg_1", at_s=0.2, force_n=40.0,
+                                       duration_s=0.05),), np.random.default_rng(0),
+                       GroundTruthWorld(backend), task)
+    before = backend.body_pose("leg_1").p
+    fb.step(100)
+    assert np.linalg.norm(backend.body_pose("leg_1").p[:2] - before[:2]) > 0.005
+    assert fb.log.events[0]["kind"] == "push"
