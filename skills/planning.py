@@ -12,7 +12,8 @@
   caller (a skill generator, i.e. the behaviour tree's tick) yields between slices. RRTConnect and
   PRM keep their trees/roadmap between ``solve()`` calls, so slicing loses no work. Each query has a
   total time budget; running out is ``no_plan``.
-* After a solution: shortcut simplification under a time budget (OMPL ``PathSimplifier.simplify``),
+* After a solution: shortcut simplification under a time budget (:func:`shortcut`, batched
+  checks; OMPL's simplifier ignores its time budget on the first pass),
   then densification to at most ``densify_step`` rad per joint between waypoints (the TOPP-RA
   spline through sparse waypoints would otherwise leave the checked polyline), then a dense
   re-check at ``check_step`` rad.
@@ -85,6 +86,7 @@ class PlanResult:
     simplify_s: float  # wall time of simplification + densification + re-check
     slices: int
     fallback: bool = False  # PRM answer failed the re-check and RRTConnect finished the query
+    waypoints: np.ndarray | None = None  # (M, dof) simplified corners of the path, before densifying
 
     @property
     def ok(self) -> bool:
@@ -104,6 +106,38 @@ def densify(path: np.ndarray, step: float) -> np.ndarray:
         for k in range(1, n + 1):
             out.append(a + (b - a) * (k / n))
     return np.array(out)
+
+
+def shortcut(W: np.ndarray, segment_free, step: float, budget_s: float,
+             rng: np.random.Generator) -> np.ndarray:
+    """Time-bounded path shortening: greedy vertex reduction (from each kept vertex, jump to the
+    farthest one reachable in a straight line), then random shortcuts between points on the
+    path until ``budget_s`` is spent. ``segment_free(Q)`` checks a batch of states. OMPL's own
+    ``PathSimplifier.simplify(path, t)`` finishes a full first pass whatever ``t`` is (0.4 s
+    measured here with a Python checker), hence this."""
+    t0 = time.perf_counter()
+
+    def free(a: np.ndarray, b: np.ndarray) -> bool:
+        return segment_free(densify(np.array([a, b]), step))
+
+    out = [W[0]]
+    i = 0
+    while i < len(W) - 1:
+        j = len(W) - 1
+        while j > i + 1 and not free(W[i], W[j]):
+            j -= 1
+            if time.perf_counter() - t0 > budget_s:
+                j = i + 1
+        out.append(W[j])
+        i = j
+    W = np.array(out)
+    while len(W) > 2 and time.perf_counter() - t0 < budget_s:
+        i, j = sorted(rng.choice(len(W), 2, replace=False))
+        if j - i < 2:
+            continue
+        if free(W[i], W[j]):
+            W = np.concatenate([W[:i + 1], W[j:]])
+    return W
 
 
 class JointPlanner:
@@ -231,9 +265,12 @@ class PlanningJob:
     def status(self) -> PlanStatus:
         return PlanStatus.RUNNING if self.result is None else self.result.status
 
-    def _finish(self, status: PlanStatus, path, reason: str, message: str, simplify_s: float = 0.0):
+    def _finish(self, status: PlanStatus, path, reason: str, message: str, simplify_s: float = 0.0,
+                waypoints: np.ndarray | None = None):
+        if waypoints is None and path is not None:
+            waypoints = np.array([path[0], path[-1]])
         self.result = PlanResult(status, path, reason, message, self.algorithm, self.planning_s,
-                                 simplify_s, self.slices, self.fallback)
+                                 simplify_s, self.slices, self.fallback, waypoints)
         return status
 
     def _begin(self, algorithm: str) -> None:
@@ -299,13 +336,15 @@ class PlanningJob:
         p = self._p
         t0 = time.perf_counter()
         path = self._pdef.getSolutionPath()
-        og.PathSimplifier(p._si).simplify(path, p.config.simplify_budget_s)
-        Q = np.array([s[0:p.dof] for s in path.getStates()])
-        Q = densify(Q, p.config.densify_step)
+        W = np.array([s[0:p.dof] for s in path.getStates()])
+        W = shortcut(W, lambda Q: p.first_invalid(Q) < 0, p.config.edge_resolution,
+                     p.config.simplify_budget_s, np.random.default_rng(len(W)))
+        Q = densify(W, p.config.densify_step)
         ok = p.path_is_valid(Q)
         simplify_s = time.perf_counter() - t0
         if ok:
-            return self._finish(PlanStatus.SOLVED, Q, "", f"{len(Q)} waypoints", simplify_s)
+            return self._finish(PlanStatus.SOLVED, Q, "", f"{len(W)} corners, {len(Q)} waypoints",
+                                simplify_s, W)
         if self.algorithm == "prm" and not self.fallback:
             log.info("PRM path failed the dense re-check (stale roadmap edge); RRTConnect takes over")
             self.fallback = True
