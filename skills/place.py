@@ -14,8 +14,6 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-import numpy as np
-
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from skills.cartesian import ForceGuard, MoveOutcome
@@ -123,4 +121,3 @@ def _is_goal(ctx, params) -> bool:
 
 
 __all__ = ["Place"]
-_ = np  # numpy is used through Pose arithmetic only
