@@ -1,4 +1,4 @@
-"""The ``arch`` command line: ``arch <group> <command> [args]``.
+"""The ``arch`` command line: ``arch <group> <command> [args]`` or ``arch <command> [args]``.
 
 Commands are registered explicitly in :data:`COMMANDS` (group -> command -> :class:`Command`);
 adding one (e.g. ``task render``) is one function that adds its arguments, one that runs it, and
@@ -13,9 +13,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from arch_bt.errors import ConfigError
+from arch_bt.errors import ArchError, ConfigError
 
 EXIT_OK = 0
+EXIT_ERROR = 1
 EXIT_CONFIG = 2  # also argparse's code for a bad command line
 
 
@@ -272,17 +273,69 @@ TRACE_COMMANDS: dict[str, Command] = {
 }
 
 #: group -> (help, commands)
-COMMANDS: dict[str, tuple[str, dict[str, Command]]] = {
+# --- run ---------------------------------------------------------------------------------------
+def _run_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("suite", type=Path, help="suite file (schema arch-bt/suite/1)")
+    p.add_argument("--workers", type=int, default=1, help="parallel trial processes")
+    p.add_argument("--ray", metavar="ADDRESS", default=None,
+                   help="run on a Ray cluster ('auto', an address, or 'local' to start one)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<suite>)")
+    p.add_argument("--resume", action="store_true", help="skip trials already finished in --out")
+    p.add_argument("--trials", type=int, default=None, help="override the suite's trial count")
+
+
+def _run_suite(args: argparse.Namespace) -> int:
+    import dataclasses
+    import logging
+
+    from arch_bt.suite.episode import run_trial, suite_parts, check_suite
+    from arch_bt.suite.report import build_report, write_report
+    from arch_bt.suite.runner import machine_info, run_suite
+    from arch_bt.suite.spec import load_suite
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    suite = load_suite(args.suite)
+    check_suite(suite)
+    if args.trials is not None:
+        if args.trials < 1:
+            print("--trials must be at least 1", file=sys.stderr)
+            return EXIT_CONFIG
+        suite = dataclasses.replace(suite, trials=args.trials)
+    if args.workers < 1:
+        print("--workers must be at least 1", file=sys.stderr)
+        return EXIT_CONFIG
+    out = args.out or Path("runs") / suite.name
+    records = run_suite(suite, out, run_trial, workers=args.workers, resume=args.resume,
+                        ray_address=args.ray)
+    report = build_report(suite, records, suite_parts(suite), machine_info())
+    paths = write_report(out, report)
+    s = report["summary"]
+    print(f"suite {suite.name}: {s['trials']} trials, SR {100 * s['sr']:.1f} %, SPL "
+          f"{s['spl']:.3f}, errors {s['errors']}, sim/wall {s['real_time_factor']:.1f}x")
+    print(f"wrote {paths['json']}, {paths['md']}, {paths['html']}")
+    return EXIT_OK
+
+
+#: top-level command -> Command; group -> (help, command -> Command)
+COMMANDS: dict[str, Command | tuple[str, dict[str, Command]]] = {
     "task": ("task files", TASK_COMMANDS),
     "tree": ("behaviour-tree files", TREE_COMMANDS),
     "trace": ("episode traces", TRACE_COMMANDS),
+    "run": Command("run a scenario suite: trials in parallel, traces, JSON/Markdown/HTML report",
+                   _run_args, _run_suite),
 }
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="arch", description="ARCH-BT command line")
     groups = parser.add_subparsers(dest="group", metavar="GROUP", required=True)
-    for gname, (ghelp, commands) in COMMANDS.items():
+    for gname, entry in COMMANDS.items():
+        if isinstance(entry, Command):
+            cp = groups.add_parser(gname, help=entry.help, description=entry.help)
+            entry.add_arguments(cp)
+            cp.set_defaults(_run=entry.run)
+            continue
+        ghelp, commands = entry
         gp = groups.add_parser(gname, help=ghelp, description=ghelp)
         sub = gp.add_subparsers(dest="command", metavar="COMMAND", required=True)
         for cname, cmd in commands.items():
@@ -299,6 +352,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as e:
         print(str(e), file=sys.stderr)
         return EXIT_CONFIG
+    except ArchError as e:  # an expected error: its message, no traceback
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":

@@ -87,3 +87,18 @@ def test_a_timed_push_moves_a_resting_part(backend):
     fb.step(100)
     assert np.linalg.norm(backend.body_pose("leg_1").p[:2] - before[:2]) > 0.005
     assert fb.log.events[0]["kind"] == "push"
+
+
+def test_insert_fail_without_a_part_applies_to_every_part_once():
+    task = load_task(REPO / "tasks" / "stool.yaml")
+    base = task.fixed_pose("base")
+    w = NoisyWorld(StaticWorld({"base": base}), PoseNoise(), np.random.default_rng(0), task,
+                   (Fault("insert_fail", attempts=1),))
+    for part in ("leg_1", "leg_2"):
+        ev = {"skill": "INSERT", "params": {"part": part}}
+        w.notify("primitive_start", ev)
+        assert w.part_pose("base") != base
+        w.notify("primitive_end", ev | {"outcome": "failure"})
+        w.notify("primitive_start", ev)
+        assert w.part_pose("base") == base
+        w.notify("primitive_end", ev | {"outcome": "success"})

@@ -158,7 +158,9 @@ class NoisyWorld:
         self._rng = rng
         self._task = task
         self._offsets: dict[str, Pose] = {}
-        self._fail_left = {f.part: f.attempts for f in faults if f.kind == "insert_fail"}
+        # per-part remaining forced failures; a fault without a part applies to every part
+        self._fail_spec = {f.part: f.attempts for f in faults if f.kind == "insert_fail"}
+        self._fail_left: dict[str, int] = {}
         self._inserting: str | None = None
         self.log = FaultLog()
 
@@ -189,12 +191,17 @@ class NoisyWorld:
         true, off = self._inner.part_pose(name), self._offset(name)
         noisy = Pose(tuple((true.p + off.p).tolist()),
                      tuple(quat_multiply(true.q, off.q).tolist()))
-        if self._inserting is not None and self._fail_left.get(self._inserting, 0) > 0:
+        if self._inserting is not None and self._left(self._inserting) > 0:
             spec = self._task.part(self._inserting)
             if spec.goal is not None and name == spec.goal.receptacle:
                 shift = 4.0 * joint_clearance(self._task, self._inserting)
                 noisy = Pose(tuple((noisy.p + [shift, 0.0, 0.0]).tolist()), noisy.orientation)
         return noisy
+
+    def _left(self, part: str) -> int:
+        if part not in self._fail_left:
+            self._fail_left[part] = self._fail_spec.get(part, self._fail_spec.get(None, 0))
+        return self._fail_left[part]
 
     def refresh(self, names: list[str] | None = None) -> None:
         for n in names if names is not None else list(self._offsets):
@@ -207,9 +214,9 @@ class NoisyWorld:
             return
         if kind == "primitive_start":
             self._inserting = part
-            if self._fail_left.get(part, 0) > 0:
-                self.log.add("insert_fail", 0.0, part=part, left=self._fail_left[part])
+            if self._left(part) > 0:
+                self.log.add("insert_fail", 0.0, part=part, left=self._left(part))
         elif kind == "primitive_end":
-            if self._fail_left.get(part, 0) > 0:
+            if self._left(part) > 0:
                 self._fail_left[part] -= 1
             self._inserting = None

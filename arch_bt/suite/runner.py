@@ -30,6 +30,15 @@ log = logging.getLogger(__name__)
 TrialFn = Callable[[SuiteSpec, int, Path], TrialRecord]
 
 
+def machine_info() -> dict[str, Any]:
+    """What the numbers were measured on (goes into every report and benchmark)."""
+    import os
+    import platform
+
+    return {"platform": platform.platform(), "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count()}
+
+
 def record_to_json(r: TrialRecord) -> dict[str, Any]:
     d = dataclasses.asdict(r)
     d["attempts"] = [dataclasses.asdict(a) for a in r.attempts]

@@ -1,0 +1,179 @@
+"""One suite trial: build the seeded scene, wire world model, faults, skills, tree and policy,
+run the episode with a streamed trace, and turn the trace into a :class:`TrialRecord`.
+
+This is the only place where a suite meets the simulator; everything it imports beyond the core
+is imported inside :func:`run_trial`, so loading suites and computing metrics stays light.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arch_bt.suite.metrics import Attempt, TrialRecord
+from arch_bt.suite.spec import SuiteSpec
+
+log = logging.getLogger(__name__)
+
+
+def part_of(params: Any) -> str | None:
+    """The part a primitive acted on, from its resolved parameters (dict or dataclass)."""
+    if params is None:
+        return None
+    if isinstance(params, dict):
+        v = params.get("part")
+    else:
+        v = getattr(params, "part", None)
+    return v if isinstance(v, str) else None
+
+
+def attempts_from_trace(trace: Any) -> tuple[Attempt, ...]:
+    """Pair primitive starts and ends by node; halted primitives are not attempts."""
+    open_by_node: dict[Any, dict] = {}
+    out = []
+    for r in trace.records:
+        kind = r.get("type")
+        if kind == "primitive_start":
+            open_by_node[r.get("node")] = r
+        elif kind == "primitive_end":
+            start = open_by_node.pop(r.get("node"), None)
+            if r.get("outcome") == "halted":
+                continue
+            params = (start or {}).get("params") or r.get("params")
+            out.append(Attempt(str(r.get("skill")), part_of(params), r.get("outcome") == "success",
+                               "" if r.get("outcome") == "success" else str(r.get("reason", ""))))
+    return tuple(out)
+
+
+class ListeningEvents:
+    """The engine's event bus, also forwarding primitive events to fault injectors."""
+
+    def __init__(self, bus: Any, listeners: list[Any]):
+        self._bus = bus
+        self._listeners = listeners
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._bus, name)
+
+    def emit(self, kind: str, node: Any, **data: Any) -> None:
+        self._bus.emit(kind, node, **data)
+        if kind in ("primitive_start", "primitive_end"):
+            payload = dict(data)
+            payload["params"] = _params_dict(data.get("params"))
+            for listener in self._listeners:
+                listener.notify(kind, payload)
+
+
+def _params_dict(params: Any) -> dict[str, Any]:
+    if params is None:
+        return {}
+    if isinstance(params, dict):
+        return params
+    if dataclasses.is_dataclass(params):
+        return {f.name: getattr(params, f.name) for f in dataclasses.fields(params)}
+    return {}
+
+
+def default_skills():
+    """MOVE, GRASP, PLACE, REORIENT and INSERT, registered explicitly."""
+    from skills.library import default_skills as make
+
+    return make()
+
+
+def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
+    """Run trial ``i`` of ``suite``; its trace goes to ``out/traces/trial_NNNN.jsonl``."""
+    from arch_bt.backends.scene import build_scene
+    from arch_bt.engine import Engine, EngineContext, EventBus, Clock, TraceWriter, make_policy
+    from arch_bt.engine import read_trace, run_episode
+    from arch_bt.suite.faults import FaultyBackend, NoisyWorld
+    from arch_bt.tasks import load_task
+    from arch_bt.tasks.restrict import restrict_task
+    from arch_bt.world import GroundTruthWorld
+    from skills.motion import MotionServices
+
+    t0 = time.perf_counter()
+    seed = suite.trial_seed(i)
+    rng = np.random.default_rng(seed)
+    task = load_task(suite.task)
+    parts = suite.trial_parts(i)
+    if parts:
+        task = restrict_task(task, parts)
+    rnd = suite.randomization
+    scene = build_scene(task, seed=seed, orientations=rnd.orientations,
+                        friction_scale=float(rng.uniform(*rnd.friction_scale)),
+                        mass_scale=float(rng.uniform(*rnd.mass_scale)))
+    trace_path = out / "traces" / f"trial_{i:04d}.jsonl"
+    try:
+        be = scene.backend
+        if suite.perception:
+            from perception.world import PerceptionWorld
+
+            base_world: Any = PerceptionWorld.for_scene(scene, seed=seed)
+        else:
+            base_world = GroundTruthWorld(be)
+        world = NoisyWorld(base_world, rnd.pose_noise, np.random.default_rng(seed + 7919), task,
+                           suite.faults)
+        backend = FaultyBackend(be, suite.faults, np.random.default_rng(seed + 104729), world,
+                                task)
+        skills = default_skills()
+        engine = Engine(skills)
+        tree = engine.build(engine.load(suite.tree, task=task), task=task)
+        clock = Clock(float(be.control_dt))
+        events = ListeningEvents(EventBus(clock), [backend, world])
+        ctx = EngineContext(backend, world, task, motion=MotionServices.build(task),
+                            clock=clock, events=events)  # type: ignore[arg-type]
+        policy = make_policy(suite.policy.name, ctx, seed=seed, **suite.policy.options)
+        writer = TraceWriter.open(trace_path)
+        try:
+            result = run_episode(tree, ctx, policy, horizon=suite.horizon, trace=writer,
+                                 seed=seed, suite=suite.name, trial=i,
+                                 placements={n: p.orientation for n, p in scene.placements.items()})
+            writer.write({"type": "faults", "events": backend.log.events + world.log.events})
+        finally:
+            writer.close()
+        trace = read_trace(trace_path)
+        shortest = task.total_shortest_path_length(
+            {n: scene.placements[n].orientation for n in task.movable_parts})
+        attempts = attempts_from_trace(trace)
+        return TrialRecord(
+            trial=i, seed=seed, success=result.ok, shortest_path=shortest, attempts=attempts,
+            failure_reasons=tuple(a.reason for a in attempts if not a.ok)
+            + (() if result.ok else (result.reason,)),
+            wall_s=time.perf_counter() - t0, sim_s=float(result.sim_time),
+            trace=str(trace_path),
+            extra={"parts": list(task.movable_parts), "result_reason": result.reason,
+                   "faults": backend.log.events + world.log.events,
+                   "orientations": {n: p.orientation for n, p in scene.placements.items()}},
+        )
+    finally:
+        scene.close()
+
+
+def suite_parts(suite: SuiteSpec) -> list[str]:
+    """The movable parts the suite's report has rows for."""
+    from arch_bt.tasks import load_task
+
+    return list(suite.parts) if suite.parts else list(load_task(suite.task).movable_parts)
+
+
+def check_suite(suite: SuiteSpec) -> None:
+    """Everything that can be checked before the first trial, reported as ConfigError: part
+    names against the task, the policy name, and the tree against the skills and the task."""
+    from arch_bt.engine import POLICIES, Engine
+    from arch_bt.errors import ConfigError, ConfigIssue
+    from arch_bt.suite.spec import load_suite
+    from arch_bt.tasks import load_task
+
+    task = load_task(suite.task)
+    load_suite(suite.file, set(task.movable_parts))  # re-check part names with the real task
+    if suite.policy.name not in POLICIES:
+        raise ConfigError([ConfigIssue(suite.file, "policy", None,
+                                       f"unknown policy {suite.policy.name!r}; expected one of: "
+                                       f"{', '.join(sorted(POLICIES))}")])
+    Engine(default_skills()).load(suite.tree, task=task)
