@@ -316,6 +316,20 @@ def _run_suite(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --- perceive (perception/, imported lazily) -------------------------------------------------
+def _perceive_args(p: argparse.ArgumentParser) -> None:
+    _task_file_arg(p)
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial part poses")
+    p.add_argument("--out", type=Path, required=True, help="PNG with the estimated poses")
+    p.add_argument("--ideal", action="store_true", help="exact depth and masks (no noise)")
+
+
+def _perceive(args: argparse.Namespace) -> int:
+    from perception.cli import perceive  # imports the simulator, open3d and torch
+
+    return perceive(args.file, args.seed, args.out, ideal=args.ideal)
+
+
 #: top-level command -> Command; group -> (help, command -> Command)
 COMMANDS: dict[str, Command | tuple[str, dict[str, Command]]] = {
     "task": ("task files", TASK_COMMANDS),
@@ -323,6 +337,8 @@ COMMANDS: dict[str, Command | tuple[str, dict[str, Command]]] = {
     "trace": ("episode traces", TRACE_COMMANDS),
     "run": Command("run a scenario suite: trials in parallel, traces, JSON/Markdown/HTML report",
                    _run_args, _run_suite),
+    "perceive": Command("render a task's scene, estimate every part's pose, draw them over the "
+                        "camera image", _perceive_args, _perceive),
 }
 
 
