@@ -126,13 +126,12 @@ def apply_depth_noise(depth: np.ndarray, cfg: DepthNoise, rng: np.random.Generat
     big = np.where(valid, z, 1e3)
     jump = np.zeros(z.shape, bool)
     other = np.zeros_like(zf)
-    for axis in (0, 1):
-        for shift in (1, -1):
-            nb = np.roll(big, shift, axis=axis)
-            edge = (np.abs(nb - big) > cfg.edge_jump_m) & valid & (nb < 1e3) & (nb > big)
-            take = edge & ~jump  # a near pixel mixed with its far neighbour
-            other[take] = nb[take]
-            jump |= edge
+    pad = np.pad(big, 1, mode="edge")  # no wrap-around at the image border
+    for nb in (pad[:-2, 1:-1], pad[2:, 1:-1], pad[1:-1, :-2], pad[1:-1, 2:]):
+        edge = (np.abs(nb - big) > cfg.edge_jump_m) & valid & (nb < 1e3) & (nb > big)
+        take = edge & ~jump  # a near pixel mixed with its far neighbour
+        other[take] = nb[take]
+        jump |= edge
     fly = jump & (rng.random(z.shape) < cfg.flying_pixel_rate)
     w = rng.random(z.shape)
     z[fly] = (w * zf + (1.0 - w) * other)[fly]
