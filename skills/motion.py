@@ -32,7 +32,7 @@ from arch_bt.cad.registry import build_part
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillResult, Violation
 from arch_bt.tasks import TaskSpec
-from skills.cartesian import ForceGuard, MoveOutcome, MoveResult
+from skills.cartesian import ForceGuard, MoveOutcome, MoveResult, hold_position, linear
 from skills.collision import CollisionWorld
 from skills.kinematics import RobotModel
 from skills.planning import JointPlanner, PlannerConfig, PlanStatus
@@ -212,11 +212,6 @@ def missing_services() -> list[Violation]:
 
 
 # ---------------------------------------------------------------------- execution generators
-def hold_position(backend: Backend) -> None:
-    """Stop the arm where it is (used by every ``finally``)."""
-    backend.command_joint_positions(backend.joint_positions())
-
-
 def plan_and_execute(ctx, goals: tuple[np.ndarray, ...], algorithm: str | None = None,
                      budget_s: float | None = None) -> Generator[None, None, SkillResult]:
     """Plan (in slices, yielding between them with the arm held) from the current joints to the
@@ -263,64 +258,6 @@ def follow(backend: Backend, traj: Trajectory, config: MotionConfig) -> Generato
         return SkillResult.success(tracking_worst=mon.worst)
     finally:
         if not done:
-            hold_position(backend)
-
-
-def _slerp(a: Pose, b: Pose, s: float) -> Pose:
-    p = (1 - s) * a.p + s * b.p
-    qa, qb = a.q, b.q
-    if qa @ qb < 0:
-        qb = -qb
-    th = np.arccos(np.clip(qa @ qb, -1.0, 1.0))
-    q = qa if th < 1e-6 else (np.sin((1 - s) * th) * qa + np.sin(s * th) * qb) / np.sin(th)
-    return Pose(tuple(p), tuple(q / np.linalg.norm(q)))
-
-
-def linear(backend: Backend, target: Pose, speed: float = 0.05, guard: ForceGuard | None = None,
-           settle_steps: int = 25, integral_gain: float = 0.05) -> Generator[None, None, MoveResult]:
-    """Straight-line TCP motion, one IK-servo step per control step (the generator form of
-    :func:`skills.cartesian.move_linear`, same integral term and force guard)."""
-    start = backend.ee_pose()
-    dist = float(np.linalg.norm(target.p - start.p))
-    n = max(1, int(np.ceil(dist / (speed * backend.control_dt))))
-    axis = np.asarray(guard.axis, float) if guard else None
-    base = float(backend.wrench()[:3] @ axis) if guard else 0.0
-    integ, q, peak = np.zeros(3), backend.joint_positions(), 0.0
-    finished = False
-    try:
-        for k in range(n + settle_steps):
-            s = min(1.0, (k + 1) / n)
-            want = _slerp(start, target, s)
-            if guard is not None:
-                f = float(backend.wrench()[:3] @ axis) - base
-                peak = max(peak, f)
-                if f > guard.threshold:
-                    finished = True
-                    hold_position(backend)
-                    return MoveResult(MoveOutcome.FORCE_GUARD, k, peak, backend.ee_pose())
-            err = want.p - backend.ee_pose().p
-            if guard is None or peak < 0.3 * guard.threshold:
-                integ = np.clip(integ + integral_gain * err, -0.005, 0.005)
-            cmd = Pose(tuple(want.p + integ), want.orientation)
-            q_new = backend.solve_ik(cmd, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=1)
-            if q_new is None:
-                q_new = backend.solve_ik(cmd, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=4)
-            if q_new is None:
-                return MoveResult(MoveOutcome.NO_IK, k, peak, backend.ee_pose())
-            q = q_new
-            backend.command_joint_positions(q)
-            yield
-            if s >= 1.0 and k >= n + 2:
-                dt, dr = backend.ee_pose().distance_to(target)
-                if dt < 5e-4 and dr < 5e-3:
-                    finished = True
-                    return MoveResult(MoveOutcome.REACHED, k + 1, peak, backend.ee_pose())
-        dt, dr = backend.ee_pose().distance_to(target)
-        finished = True
-        outcome = MoveOutcome.REACHED if dt < 2e-3 and dr < 2e-2 else MoveOutcome.TIMEOUT
-        return MoveResult(outcome, n + settle_steps, peak, backend.ee_pose())
-    finally:
-        if not finished:
             hold_position(backend)
 
 
