@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from arch_bt.geometry import Pose
-from skills.insert.controller import (ControllerConfig, TwistController, compose_action, matrix_to_rotvec,
+from skills.insert.controller import (ControllerConfig, TwistController, compose_action, make_base,
+                                      matrix_to_rotvec,
                                       nominal_action, rotvec_to_matrix)
 from skills.insert.observation import OBS_DIM
 
@@ -65,7 +66,7 @@ def test_a_residual_is_added_and_the_command_stays_bounded():
     obs = np.zeros(OBS_DIM)
     obs[7:10] = (0.0, 0.0, -1.0)
     obs[2] = 5.0
-    cmd = compose_action(obs, np.array([0.5, 0, -1.0, 0, 0, 0]))
+    cmd = compose_action(nominal_action(obs), np.array([0.5, 0, -1.0, 0, 0, 0]))
     assert cmd[0] == pytest.approx(0.5) and cmd[2] == pytest.approx(-1.0)
     assert np.all(np.abs(cmd) <= 1.0)
 
@@ -108,3 +109,8 @@ def test_the_target_never_runs_ahead_of_the_measured_pose():
 def test_a_bad_controller_config_is_rejected_with_its_name():
     with pytest.raises(ValueError, match="max_lead"):
         ControllerConfig(max_lead=0.0)
+
+
+def test_an_unknown_base_controller_is_named():
+    with pytest.raises(ValueError, match="unknown INSERT base controller 'pid'"):
+        make_base("pid", 0.016)

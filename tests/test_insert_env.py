@@ -55,7 +55,7 @@ def test_the_part_starts_held_by_friction_above_the_opening(env):
 
 def test_with_an_exact_goal_and_a_loose_hole_the_nominal_servo_alone_inserts():
     e = InsertEnv(replace(InsertEnvConfig().noise(0.0), clearances_mm=(2.0,), grasp_offset_m=0.0,
-                          grasp_tilt_deg=0.0))
+                          grasp_tilt_deg=0.0, base="servo"))
     try:
         e.reset(seed=0)
         for _ in range(e.max_policy_steps):
@@ -69,7 +69,7 @@ def test_with_an_exact_goal_and_a_loose_hole_the_nominal_servo_alone_inserts():
 
 
 def test_a_goal_far_outside_the_clearance_is_blocked_without_ramming():
-    e = InsertEnv(replace(InsertEnvConfig().noise(0.0), clearances_mm=(1.0,), max_seconds=2.0))
+    e = InsertEnv(replace(InsertEnvConfig().noise(0.0), clearances_mm=(1.0,), max_seconds=2.0, base="servo"))
     try:
         e.reset(seed=0)
         e.frames = replace(e.frames, goal=e.frames.goal @ type(e.frames.goal)((0.006, 0.0, 0.0)))
@@ -96,6 +96,27 @@ def test_a_goal_far_outside_the_clearance_is_blocked_without_ramming():
 def test_a_bad_config_names_what_was_expected(bad, match):
     with pytest.raises(ValueError, match=match):
         InsertEnvConfig(**bad)
+
+
+def test_with_a_zero_residual_the_spiral_base_finds_a_hole_the_servo_misses():
+    cfg = replace(InsertEnvConfig().noise(0.0), clearances_mm=(1.5,), max_seconds=8.0)
+    outcomes = {}
+    for base in ("servo", "spiral"):
+        e = InsertEnv(replace(cfg, base=base))
+        try:
+            e.reset(seed=0)
+            # the estimate is 3 mm off: twice the clearance
+            e.frames = replace(e.frames, goal=e.frames.goal @ type(e.frames.goal)((0.003, 0.0, 0.0)))
+            e.controller.goal = e.frames.goal
+            e._last_obs = e._observe(e.np_random)
+            for _ in range(e.max_policy_steps):
+                _, _, term, trunc, info = e.step(np.zeros(6))
+                if term or trunc:
+                    break
+            outcomes[base] = info["success"]
+        finally:
+            e.close()
+    assert outcomes == {"servo": False, "spiral": True}
 
 
 def test_a_fixed_part_is_refused():

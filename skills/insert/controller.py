@@ -176,6 +176,31 @@ def nominal_action(obs: np.ndarray) -> np.ndarray:
     return np.clip(a, -1.0, 1.0)
 
 
-def compose_action(obs: np.ndarray, residual: np.ndarray) -> np.ndarray:
-    """The twist command (normalized, in [-1, 1]^6) for a policy output ``residual``."""
-    return np.clip(nominal_action(obs) + np.asarray(residual, float), -1.0, 1.0)
+def compose_action(base_action: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """The twist command (normalized, in [-1, 1]^6): a base controller's action plus the
+    learned residual."""
+    return np.clip(np.asarray(base_action, float) + np.asarray(residual, float), -1.0, 1.0)
+
+
+class ServoBase:
+    """:func:`nominal_action` as a base controller object (stateless)."""
+
+    residual = False
+
+    def reset(self) -> None:
+        return None
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return nominal_action(obs)
+
+
+def make_base(name: str, dt: float):
+    """The base controller a residual policy was trained on: ``servo`` (:class:`ServoBase`) or
+    ``spiral`` (the scripted baseline, :class:`skills.insert.scripted.ScriptedInsert`)."""
+    if name == "servo":
+        return ServoBase()
+    if name == "spiral":
+        from skills.insert.scripted import ScriptedInsert
+
+        return ScriptedInsert(dt=dt)
+    raise ValueError(f"unknown INSERT base controller {name!r}; known: servo, spiral")

@@ -30,7 +30,7 @@ from arch_bt.cad.registry import CAD_KINDS, build_part
 from arch_bt.geometry import Pose, rpy_to_quat
 from arch_bt.tasks import TaskSpec, load_task
 from skills.insert.controller import (ACTION_DIM, ControllerConfig, TwistController, compose_action,
-                                     rotvec_to_matrix)
+                                     make_base, rotvec_to_matrix)
 from skills.insert.observation import (OBS_DIM, InsertFrames, build_observation, insertion_error,
                                        wrench_in_goal)
 
@@ -46,7 +46,7 @@ class InsertEnvConfig:
     part: str = "hexagon"
     goal_noise_m: float = 0.003  # per-axis uniform translation error of g
     goal_noise_deg: float = 3.0  # per-axis uniform rotation error of g (roll, pitch, yaw)
-    clearances_mm: tuple[float, ...] | None = (0.5, 1.0, 1.5, 2.0)  # None: the task's build
+    clearances_mm: tuple[float, ...] | None = (0.5, 1.0, 1.5, 1.5)  # None: the task's build
     friction_range: tuple[float, float] = (0.5, 1.0)
     mass_scale_range: tuple[float, float] = (0.7, 1.5)
     ft_noise_force: float = 0.3  # N, white noise on the observed force
@@ -56,11 +56,12 @@ class InsertEnvConfig:
     grasp_tilt_deg: float = 0.5  # about the finger-closing axis (0.5 deg = 0.65 mm at a peg tip)
     start_height: tuple[float, float] = (0.003, 0.012)  # m, tip above g's opening
     start_lateral_m: float = 0.001  # m, how far MOVE may leave the tip from above g
-    max_seconds: float = 6.0
+    max_seconds: float = 8.0
     action_repeat: int = 2  # control steps per policy step (policy at 62.5 Hz)
     jam_force: float = 35.0  # N, sustained force norm that ends the attempt (grasp slips ~32 N)
     jam_steps: int = 5  # control steps above jam_force
-    residual: bool = True  # the action is a residual on controller.nominal_action (see there)
+    residual: bool = True  # the action is a residual on the base controller's action
+    base: str = "spiral"  # base controller (controller.make_base): "spiral" or "servo"
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def __post_init__(self) -> None:
@@ -123,6 +124,7 @@ class InsertEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-50.0, 50.0, (OBS_DIM,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self.max_policy_steps = int(round(cfg.max_seconds / t.workcell.physics.control_dt / cfg.action_repeat))
+        self._base = make_base(cfg.base, t.workcell.physics.control_dt * cfg.action_repeat)
         self.backend = PyBulletBackend(t.workcell)
         try:
             self._build_scene()
@@ -211,6 +213,7 @@ class InsertEnv(gym.Env):
         be.step(4)
         be.tare_wrench()
         self.controller = TwistController(be, self.frames.goal, self.frames.tcp_from_tip, cfg.controller)
+        self._base.reset()
         self._prev_action = np.zeros(ACTION_DIM)
         self._steps = 0
         self._jam = 0
@@ -224,7 +227,7 @@ class InsertEnv(gym.Env):
     def step(self, action):
         cfg, be = self.config, self.backend
         a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        cmd = compose_action(self._last_obs, a) if cfg.residual else a
+        cmd = compose_action(self._base.act(self._last_obs), a) if cfg.residual else a
         reason = ""
         peak = 0.0
         for _ in range(cfg.action_repeat):

@@ -52,6 +52,8 @@ class InsertPolicy:
     mean: np.ndarray  # (OBS_DIM,)
     std: np.ndarray  # (OBS_DIM,)
     meta: dict
+    residual: bool = True  # its output is added to the base controller's action
+    base: str = "servo"  # which base (skills.insert.controller.make_base)
 
     @staticmethod
     def load(path: str | Path) -> "InsertPolicy":
@@ -85,7 +87,8 @@ class InsertPolicy:
         if shape != (OBS_DIM,) or model.action_space.shape != (6,):
             raise PolicyLoadError(f"{path}: policy spaces {shape}->{model.action_space.shape}, "
                                   f"expected ({OBS_DIM},)->(6,)")
-        return InsertPolicy(path, model, mean, np.sqrt(var + EPS), dict(norm.get("meta", {})))
+        meta = dict(norm.get("meta", {}))
+        return InsertPolicy(path, model, mean, np.sqrt(var + EPS), meta, base=str(meta.get("base", "servo")))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         return np.clip((np.asarray(obs, float) - self.mean) / self.std, -CLIP_OBS, CLIP_OBS).astype(np.float32)

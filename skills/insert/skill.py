@@ -32,7 +32,7 @@ import numpy as np
 
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
-from skills.insert.controller import ControllerConfig, TwistController, compose_action
+from skills.insert.controller import ControllerConfig, TwistController, compose_action, make_base
 from skills.insert.observation import InsertFrames, build_observation, insertion_error
 
 log = logging.getLogger(__name__)
@@ -134,6 +134,10 @@ class InsertSkill:
         ctl = TwistController(be, frames.goal, frames.tcp_from_tip, self.controller_config)
         if hasattr(self.strategy, "reset"):
             self.strategy.reset()
+        base = None
+        if self.strategy.residual:  # a residual policy runs on top of the base it was trained on
+            base = make_base(self.strategy.base, be.control_dt * self.action_repeat)
+            base.reset()
         grasp_width = be.gripper_width()
         steps_max = int(round(params.timeout_s / be.control_dt))
         prev = np.zeros(6)
@@ -170,7 +174,7 @@ class InsertSkill:
                 if k % self.action_repeat == 0:
                     obs = build_observation(be, frames, w, prev)
                     a = self.strategy.act(obs)
-                    cmd = compose_action(obs, a) if self.strategy.residual else np.clip(a, -1, 1)
+                    cmd = compose_action(base.act(obs), a) if base is not None else np.clip(a, -1, 1)
                     prev = cmd
                 if not ctl.apply(cmd, np.concatenate([frames.goal.rotation.T @ w[:3],
                                                       frames.goal.rotation.T @ w[3:]])):

@@ -59,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-every", type=int, default=40_000)
     ap.add_argument("--eval-episodes", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--base", default="spiral", choices=["spiral", "servo"], help="base controller of the residual")
     ap.add_argument("--no-progress-bar", dest="progress_bar", action="store_false")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
@@ -72,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     from skills.insert.policy import InsertPolicy, save_policy
 
     torch.set_num_threads(args.threads)
-    cfg = InsertEnvConfig(task=args.task, part=args.part)
+    cfg = InsertEnvConfig(task=args.task, part=args.part, base=args.base)
     run_dir = Path(args.runs) / f"{args.name}_seed{args.seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     out_dir = Path(args.out)
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
 
     def export(path: Path, extra: dict) -> None:
-        save_policy(model, venv.obs_rms.mean, venv.obs_rms.var, path, meta=extra)
+        save_policy(model, venv.obs_rms.mean, venv.obs_rms.var, path, meta={**extra, "base": cfg.base})
 
     class Progress(BaseCallback):
         """Progress line, periodic evaluation (learning curve) and checkpoints."""
