@@ -118,24 +118,10 @@ TASK_COMMANDS: dict[str, Command] = {
 
 # --- tree / trace (the tree engine) ------------------------------------------------------------
 def default_skill_registry():
-    """Every shipped primitive: the motion library (MOVE/GRASP/PLACE/REORIENT) and INSERT.
-    A library that is not installed is left out with a warning (validation then names the
-    skills it misses)."""
-    import importlib
-    import logging
+    """Every shipped primitive: MOVE, GRASP, PLACE, REORIENT and INSERT (skills.library)."""
+    from skills.library import default_skills
 
-    from arch_bt.skill import SkillRegistry
-
-    reg = SkillRegistry()
-    for module, fn in (("skills.motion_library", "register_motion_skills"),
-                       ("skills.insert.skill", "register_insert_skill")):
-        try:
-            register = getattr(importlib.import_module(module), fn)
-        except (ImportError, AttributeError) as e:
-            logging.getLogger(__name__).warning("skills from %s unavailable: %s", module, e)
-            continue
-        register(reg)
-    return reg
+    return default_skills()
 
 
 def _engine(task_path: Path | None):
