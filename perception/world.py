@@ -4,6 +4,11 @@ Poses are estimated from one camera frame at construction and again on request:
 ``refresh(names)`` after a failed grasp or when a part has moved (re-estimation relaxes the
 paper's fixed-base assumption). Fixed parts (the board, a base, the fixture) are where the task
 file puts them (the paper's assumption 2). Ground truth is read only by :meth:`score`.
+
+A part in the hand is tracked by kinematics, as a robot does: when it becomes held, its pose in
+the TCP frame is taken from the latest estimate (GRASP re-estimates right after lifting), and
+from then on its pose is the end effector's pose composed with that grasp. When it is released,
+it stays where the hand left it until it is re-estimated.
 """
 
 from __future__ import annotations
@@ -21,6 +26,20 @@ from perception.symmetry import add_s, pose_error
 log = logging.getLogger(__name__)
 
 
+class _TrackingState(AssemblyState):
+    """Assembly state that tells its world the moment ``held`` changes."""
+
+    def __init__(self, on_held_change, base: AssemblyState | None = None):
+        super().__init__(set(base.done) if base else set(), base.held if base else None)
+        object.__setattr__(self, "_on_held_change", on_held_change)
+
+    def __setattr__(self, key, value):
+        old = getattr(self, "held", None) if key == "held" else None
+        super().__setattr__(key, value)
+        if key == "held" and value != old and hasattr(self, "_on_held_change"):
+            self._on_held_change(old, value)
+
+
 class PerceptionWorld:
     source = "perception"
 
@@ -31,9 +50,27 @@ class PerceptionWorld:
         self.sensor = sensor if sensor is not None else Sensor()
         self.estimator = estimator if estimator is not None else PoseEstimator(
             {n: model_from_geometry(task.geometry(n)) for n in task.movable_parts})
-        self.state = state if state is not None else AssemblyState()
+        self.state = _TrackingState(self._held_changed, state)
         self._estimates: dict[str, PoseEstimate] = {}
+        self._tcp_from_held: Pose | None = None  # grasp of the held part, from perception
+        self._placed: dict[str, Pose] = {}  # released parts: where the hand left them
         self.refresh()
+
+    def _held_changed(self, old: str | None, new: str | None) -> None:
+        ee = self._backend.ee_pose()
+        if old is not None and self._tcp_from_held is not None:
+            self._placed[old] = ee @ self._tcp_from_held
+        self._tcp_from_held = None
+        if new is not None:
+            e = self._estimates.get(new)
+            if e is not None and e.pose is not None:
+                self._tcp_from_held = ee.inverse() @ e.pose
+            else:
+                log.warning("perception: %s is held but was never estimated; using its grasp site",
+                            new)
+                from arch_bt.grasp import part_in_tcp
+
+                self._tcp_from_held = part_in_tcp(self._task.geometry(new).sites["grasp"])
 
     def refresh(self, names: list[str] | None = None) -> None:
         """Capture a new frame and re-estimate ``names`` (default: every movable part)."""
@@ -44,6 +81,7 @@ class PerceptionWorld:
                                    f"{sorted(self.estimator.models)}")
         obs = self.sensor.capture(self._backend)
         for n in todo:
+            self._placed.pop(n, None)
             self._estimates[n] = self.estimator.estimate(obs, n)
             e = self._estimates[n]
             if e.poor:
@@ -60,6 +98,10 @@ class PerceptionWorld:
         pose of a fixed part. Raises PartNotPerceived for a part never seen."""
         if name in self._task.fixed_parts:
             return self._task.fixed_pose(name)
+        if name == self.state.held and self._tcp_from_held is not None:
+            return self._backend.ee_pose() @ self._tcp_from_held
+        if name in self._placed:
+            return self._placed[name]
         e = self.estimate(name)
         if e.pose is None:
             raise PartNotPerceived(f"{name!r} was not seen ({', '.join(e.reasons)})")

@@ -12,13 +12,20 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+import numpy as np
+
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillResult, SkillRun, Violation
+from skills.cartesian import linear
 from skills.insert.skill import InsertParams, InsertSkill, estimated_goal, pre_insert_tcp
 from skills.motion import missing_services, plan_and_execute, services_of
 
 #: tip height above the opening at the end of the transfer (m)
 APPROACH_HEIGHT = 0.008
+#: after a failed insertion, back out to this far above the pre-insert pose (m)
+RETREAT_CLEARANCE = 0.02
+RETREAT_SPEED = 0.03  # m/s
+NEAR_AXIS = 0.01  # m: a TCP this close to the pre-insert axis, below it, is still at the hole
 
 
 class ApproachAndInsert:
@@ -55,18 +62,33 @@ class ApproachAndInsert:
         return [] if ans.ok else [Violation(ans.reason, f"pre-insert pose: {ans.message}")]
 
     def execute(self, ctx: Any, params: InsertParams) -> SkillRun:
-        if not [v for v in self.insert.preconditions(ctx, params) if v.reason == "not_at_pre_insert"]:
-            return (yield from self.insert.execute(ctx, params))  # already above the hole
-        violations = self.preconditions(ctx, params)
-        if violations:
-            return SkillResult.from_violations(violations)
-        mo = services_of(ctx)
-        ans = mo.ik(ctx.backend, self.pre_insert_tcp(ctx, params))
-        moved = yield from plan_and_execute(ctx, ans.solutions)
-        if not moved.ok:
-            return moved
+        be = ctx.backend
+        if [v for v in self.insert.preconditions(ctx, params) if v.reason == "not_at_pre_insert"]:
+            violations = self.preconditions(ctx, params)
+            if violations:
+                return SkillResult.from_violations(violations)
+            target = self.pre_insert_tcp(ctx, params)
+            if self._near_axis(be.ee_pose(), target):
+                # Still at the hole (a previous attempt failed there): back out along the axis;
+                # a planner would start in contact.
+                yield from linear(be, target, speed=RETREAT_SPEED)
+            else:
+                ans = services_of(ctx).ik(be, target)
+                moved = yield from plan_and_execute(ctx, ans.solutions)
+                if not moved.ok:
+                    return moved
         result = yield from self.insert.execute(ctx, params)
+        if not result.ok and ctx.world.state.held == params.part:
+            # Leave the hole so that a recovery (retry, regrasp) starts free of contact.
+            target = self.pre_insert_tcp(ctx, params)
+            up = Pose((target.p + [0.0, 0.0, RETREAT_CLEARANCE]).tolist(), be.ee_pose().orientation)
+            yield from linear(be, up, speed=RETREAT_SPEED)
         return result
+
+    @staticmethod
+    def _near_axis(tcp: Pose, target: Pose) -> bool:
+        d = tcp.p - target.p
+        return bool(np.linalg.norm(d[:2]) < NEAR_AXIS and -0.08 < d[2] < 0.0)
 
     def postconditions(self, ctx: Any, params: InsertParams) -> list[Violation]:
         return self.insert.postconditions(ctx, params)

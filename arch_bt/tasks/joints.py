@@ -19,3 +19,17 @@ def joint_clearance(task: TaskSpec, part: str) -> float:
             mm = dict(side.cad.params).get("clearance_mm", accepted["clearance_mm"].default)
             return float(mm) / 1000.0
     raise TaskQueryError(f"neither {part!r} nor its receptacle has a clearance parameter")
+
+
+def joint_symmetry_order(task: TaskSpec, part: str) -> int:
+    """Rotational symmetry of ``part``'s joint about the insertion axis (0 = any rotation fits).
+
+    It is the symmetry of the male feature: the part itself for a peg or a leg going into a
+    hole, the receptacle for a part with a ``socket`` that slides onto it (a foot onto a leg:
+    a square foot on a round leg may sit at any yaw)."""
+    spec = task.part(part)
+    if spec.goal is None:
+        raise TaskQueryError(f"part {part!r} is fixed; it has no joint")
+    geom = task.geometry(part)
+    male = task.geometry(spec.goal.receptacle) if "socket" in geom.sites else geom
+    return male.z_symmetry_order
