@@ -32,6 +32,7 @@ import numpy as np
 
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
+from arch_bt.tasks.joints import joint_symmetry_order
 from skills.insert.controller import ControllerConfig, TwistController, compose_action, make_base
 from skills.insert.observation import InsertFrames, build_observation, insertion_error
 
@@ -216,7 +217,9 @@ class InsertSkill:
         pose in the world model (ground truth with GroundTruthWorld)."""
         goal = estimated_goal(ctx, part)
         geom = ctx.task.geometry(part)
-        return insertion_error(ctx.world.part_pose(part), goal, geom.sites["tip"], geom.z_symmetry_order)
+        # Yaw counts modulo the joint's symmetry (a square foot on a round leg: any yaw).
+        return insertion_error(ctx.world.part_pose(part), goal, geom.sites["tip"],
+                               joint_symmetry_order(ctx.task, part))
 
 
 __all__ = ["InsertSkill", "InsertParams", "estimated_goal", "pre_insert_tcp", "DEFAULT_CHECKPOINT"]
