@@ -67,4 +67,4 @@ parts:
 
 shortest_path:                  # primitives per peg, by spawn orientation (for SPL)
   upright: [GRASP, INSERT]
-  side: [GRASP, REORIENT, GRASP, INSERT]
+  side: [GRASP, REORIENT, INSERT]     # REORIENT stands the peg in the fixture and regrasps it

@@ -51,3 +51,8 @@ def test_failure_reasons_are_counted_and_crashes_are_failures():
 def test_metrics_need_trials():
     with pytest.raises(ValueError):
         success_rate([])
+
+
+def test_moving_home_is_not_part_of_the_path():
+    home = Attempt("MOVE", None, True)
+    assert spl([trial(0, True, [G, I, home])]) == 1.0

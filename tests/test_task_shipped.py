@@ -121,9 +121,9 @@ def test_every_goal_is_reachable_from_its_approach_pose(task):
 
 def test_shortest_paths(fmb, stool):
     assert fmb.shortest_path("star", "upright") == ("GRASP", "INSERT")
-    assert fmb.shortest_path("star", "side") == ("GRASP", "REORIENT", "GRASP", "INSERT")
-    assert fmb.shortest_path_length("star", "side") == 4
-    assert fmb.total_shortest_path_length({s: "side" for s in SHAPES}) == 36
+    assert fmb.shortest_path("star", "side") == ("GRASP", "REORIENT", "INSERT")
+    assert fmb.shortest_path_length("star", "side") == 3  # REORIENT includes the regrasp
+    assert fmb.total_shortest_path_length({s: "side" for s in SHAPES}) == 27
     assert stool.total_shortest_path_length({n: "upright" for n in stool.movable_parts}) == 16
     with pytest.raises(TaskQueryError, match="never spawns 'side'"):
         stool.shortest_path("leg_1", "side")

@@ -3,7 +3,8 @@
 * **SR** — fraction of trials whose task completed.
 * **SPL** — success weighted by path length in primitives:
   ``SPL = (1/N) * sum_i S_i * l_i / max(p_i, l_i)``, where ``l_i`` is the shortest path (number of
-  primitives) for trial i's initial state and ``p_i`` the number of primitives it executed.
+  primitives) for trial i's initial state and ``p_i`` the number of primitives it executed on
+  parts (the task's shortest paths count those; moving home at the end is not part of a path).
 * **% Grasped** / **% Inserted** — single-stage success rates: successful GRASP (INSERT) attempts
   over all GRASP (INSERT) attempts, optionally restricted to one part.
 
@@ -42,8 +43,8 @@ class TrialRecord:
 
     @property
     def path_length(self) -> int:
-        """p_i: primitives executed."""
-        return len(self.attempts)
+        """p_i: primitives executed on parts."""
+        return sum(a.part is not None for a in self.attempts)
 
 
 def success_rate(trials: Sequence[TrialRecord]) -> float:
