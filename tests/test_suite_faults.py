@@ -102,3 +102,21 @@ def test_insert_fail_without_a_part_applies_to_every_part_once():
         w.notify("primitive_start", ev)
         assert w.part_pose("base") == base
         w.notify("primitive_end", ev | {"outcome": "success"})
+
+
+def test_primitive_ends_reach_fault_listeners_with_the_params_of_their_start():
+    from arch_bt.engine import Clock, EventBus
+    from arch_bt.suite.episode import ListeningEvents
+
+    seen = []
+
+    class Listener:
+        def notify(self, kind, data):
+            seen.append((kind, data["params"].get("part")))
+
+    node = object()
+    ev = ListeningEvents(EventBus(Clock(0.008)), [Listener()])
+    ev.emit("primitive_start", node, skill="INSERT", params={"part": "leg_1"})
+    ev.emit("primitive_end", node, skill="INSERT", outcome="failure")
+    assert seen == [("primitive_start", "leg_1"), ("primitive_end", "leg_1")]
+    assert len(ev.drain()) == 2  # the engine's own bus still gets everything

@@ -56,17 +56,23 @@ class ListeningEvents:
     def __init__(self, bus: Any, listeners: list[Any]):
         self._bus = bus
         self._listeners = listeners
+        self._params: dict[int, dict[str, Any]] = {}  # node -> params of its running primitive
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._bus, name)
 
     def emit(self, kind: str, node: Any, **data: Any) -> None:
         self._bus.emit(kind, node, **data)
-        if kind in ("primitive_start", "primitive_end"):
-            payload = dict(data)
-            payload["params"] = _params_dict(data.get("params"))
-            for listener in self._listeners:
-                listener.notify(kind, payload)
+        if kind not in ("primitive_start", "primitive_end"):
+            return
+        payload = dict(data)
+        if kind == "primitive_start":
+            self._params[id(node)] = _params_dict(data.get("params"))
+            payload["params"] = self._params[id(node)]
+        else:  # an end carries no params: take those of its start
+            payload["params"] = self._params.pop(id(node), {})
+        for listener in self._listeners:
+            listener.notify(kind, payload)
 
 
 def _params_dict(params: Any) -> dict[str, Any]:
@@ -79,11 +85,11 @@ def _params_dict(params: Any) -> dict[str, Any]:
     return {}
 
 
-def default_skills():
+def default_skills(insert: str = "learned"):
     """MOVE, GRASP, PLACE, REORIENT and INSERT, registered explicitly."""
     from skills.library import default_skills as make
 
-    return make()
+    return make(insert=insert)
 
 
 def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
@@ -114,14 +120,14 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
         if suite.perception:
             from perception.world import PerceptionWorld
 
-            base_world: Any = PerceptionWorld.for_scene(scene, seed=seed)
+            base_world: Any = PerceptionWorld(be, task)
         else:
             base_world = GroundTruthWorld(be)
         world = NoisyWorld(base_world, rnd.pose_noise, np.random.default_rng(seed + 7919), task,
                            suite.faults)
         backend = FaultyBackend(be, suite.faults, np.random.default_rng(seed + 104729), world,
                                 task)
-        skills = default_skills()
+        skills = default_skills(suite.insert)
         engine = Engine(skills)
         tree = engine.build(engine.load(suite.tree, task=task), task=task)
         clock = Clock(float(be.control_dt))
@@ -176,4 +182,4 @@ def check_suite(suite: SuiteSpec) -> None:
         raise ConfigError([ConfigIssue(suite.file, "policy", None,
                                        f"unknown policy {suite.policy.name!r}; expected one of: "
                                        f"{', '.join(sorted(POLICIES))}")])
-    Engine(default_skills()).load(suite.tree, task=task)
+    Engine(default_skills(suite.insert)).load(suite.tree, task=task)

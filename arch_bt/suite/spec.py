@@ -7,6 +7,7 @@ name: stool
 task: ../tasks/stool.yaml            # relative to this file
 tree: ../tasks/trees/stool.yaml
 policy: oracle                       # or {name: random, options: {...}}
+insert: learned                      # INSERT strategy: learned (PPO policy) or scripted baseline
 trials: 20
 seed: 0                              # trial i runs with seed + i
 horizon: 25000                       # control steps (200 s at 125 Hz)
@@ -88,6 +89,7 @@ class SuiteSpec:
     faults: tuple[Fault, ...]
     description: str = ""
     per_part: bool = False
+    insert: str = "learned"
 
     @property
     def total_trials(self) -> int:
@@ -168,7 +170,7 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     root = Section.root(doc, issues)
     root.check_keys(required=["schema", "name", "task", "tree", "policy"],
                     optional=["description", "trials", "seed", "horizon", "parts", "per_part",
-                              "perception", "randomization", "faults"])
+                              "perception", "randomization", "faults", "insert"])
     schema = root.string("schema", default=None)
     if schema is not None and schema != SCHEMA:
         root.error("schema", f"unsupported schema {schema!r}; expected {SCHEMA!r}")
@@ -191,6 +193,7 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     elif raw is not None:
         root.error("policy", "expected a policy name or {name, options}")
 
+    insert = root.string("insert", default="learned", choices=("learned", "scripted"))
     trials = root.number("trials", default=20, lo=1, hi=100000, integer=True)
     seed = root.number("seed", default=0, lo=0, integer=True)
     horizon = root.number("horizon", default=25000, lo=1, integer=True)
@@ -243,4 +246,5 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     return SuiteSpec(name=name, file=doc.file, task=task, tree=tree, policy=policy,
                      trials=trials, seed=seed, horizon=horizon, parts=parts,
                      perception=perception, randomization=rnd, faults=tuple(faults),
-                     description=root.string("description", default=""), per_part=per_part)
+                     description=root.string("description", default=""), per_part=per_part,
+                     insert=insert or "learned")
