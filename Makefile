@@ -14,9 +14,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-## Main job: build the Stool workcell headless and render it (initial and goal poses).
+## Main job: the smoke suite (PyBullet headless, shipped checkpoints) -> runs/smoke/report.md
 run: $(STAMP)
-	$(VENV)/bin/arch task render tasks/stool.yaml --out out/stool.png
+	$(VENV)/bin/arch run scenarios/smoke.yaml --workers 2 --out runs/smoke
 
 ## Test suite (unit tests + simulation tests marked `sim`).
 test: $(STAMP)
