@@ -279,7 +279,8 @@ def _run_suite(args: argparse.Namespace) -> int:
     from arch_bt.suite.runner import machine_info, run_suite
     from arch_bt.suite.spec import load_suite
 
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("arch_bt.suite").setLevel(logging.INFO)  # not every library's chatter
     suite = load_suite(args.suite)
     check_suite(suite)
     if args.trials is not None:
