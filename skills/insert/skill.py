@@ -24,7 +24,7 @@ gets it there (:func:`pre_insert_tcp` gives that pose).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import ClassVar
 
@@ -208,9 +208,31 @@ class InsertSkill:
             yield
 
     def _frames(self, ctx: SkillContext, params: InsertParams) -> InsertFrames:
+        """The insertion's frames from what the robot knows: the estimated goal and, when the
+        part is booked as held, the grasp the world model has for it (its estimate relative to
+        the hand) instead of the nominal grasp, so a part held off-centre still goes in. The
+        goal is turned to the symmetry-equivalent yaw nearest the part's, so the policy never
+        twists a symmetric part by a whole symmetry period."""
         task = ctx.task
         goal = params.goal if params.goal is not None else estimated_goal(ctx, params.part)
-        return InsertFrames.for_part(goal, task.geometry(params.part), task.part(params.part).goal.depth)
+        geom = task.geometry(params.part)
+        frames = InsertFrames.for_part(goal, geom, task.part(params.part).goal.depth)
+        if ctx.world.state.held != params.part:
+            return frames
+        tcp = ctx.backend.ee_pose()
+        tcp_from_part = tcp.inverse() @ ctx.world.part_pose(params.part)
+        tip_world = tcp @ tcp_from_part @ geom.sites["tip"]
+        rel = (goal @ geom.sites["tip"]).inverse() @ tip_world
+        yaw = float(np.arctan2(rel.rotation[1, 0], rel.rotation[0, 0]))
+        order = joint_symmetry_order(task, params.part)
+        if order == 0:
+            turn = yaw
+        else:
+            period = 2 * np.pi / order
+            turn = period * round(yaw / period)
+        tip = geom.sites["tip"]
+        goal = goal @ tip @ Pose.from_xyz_rpy((0, 0, 0), (0.0, 0.0, turn)) @ tip.inverse()
+        return replace(frames, goal=goal, tcp_from_part=tcp_from_part)
 
     def _true_error(self, ctx: SkillContext, part: str):
         """Error of the part (world model's estimate) from the goal carried by the receptacle's
