@@ -21,7 +21,6 @@ from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO)) if str(REPO) not in sys.path else None
 
 log = logging.getLogger("bench.insert_eval")
 
@@ -126,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--checkpoint", default=str(REPO / "checkpoints" / "insert" / "insert_hexagon.zip"))
     ap.add_argument("--out", default=str(REPO / "results" / "insert_eval.json"))
     ap.add_argument("--merge", nargs="+", default=None, help="combine these JSONs into --out instead")
+    ap.add_argument("--sidecar", default=None, help="also record the summary in this checkpoint sidecar JSON")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     out = Path(args.out)
@@ -163,6 +163,13 @@ def main(argv: list[str] | None = None) -> int:
                 out.write_text(json.dumps(doc, indent=1))
     out.write_text(json.dumps(doc, indent=1))
     out.with_suffix(".md").write_text(markdown(doc["rows"], doc["meta"]))
+    if args.sidecar:
+        side = Path(args.sidecar)
+        data = json.loads(side.read_text())
+        data["bench"] = {"meta": doc["meta"], "percent_inserted": [
+            {"case": r["case"], "noise_mm": r["noise_mm"], "clearance_mm": r["clearance_mm"],
+             **{m: round(100 * d["rate"], 1) for m, d in r["results"].items()}} for r in doc["rows"]]}
+        side.write_text(json.dumps(data, indent=1))
     return 0
 
 
