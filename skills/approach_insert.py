@@ -4,8 +4,9 @@ scripted strategy of :class:`skills.insert.skill.InsertSkill`).
 
 The transfer uses the motion library (``ctx.motion``): collision-free IK and an OMPL plan with
 the held part attached, timed by TOPP-RA. The pre-insert TCP is computed from the grasp the
-robot actually has (``MotionServices.tcp_from_held``, recorded by GRASP), so an off-centre grasp
-still brings the part's tip onto g's axis.
+world model has for the held part (its estimate relative to the hand), so an off-centre grasp
+still brings the part's tip onto g's axis; if the part swung in the fingers during the transfer,
+up to ``ALIGN_TRIES`` straight-line corrections bring it back before the insertion starts.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ APPROACH_HEIGHT = 0.008
 RETREAT_CLEARANCE = 0.02
 RETREAT_SPEED = 0.03  # m/s
 NEAR_AXIS = 0.01  # m: a TCP this close to the pre-insert axis, below it, is still at the hole
+ALIGN_TRIES = 2  # straight-line corrections onto the pre-insert pose after the transfer
 
 
 class ApproachAndInsert:
@@ -38,12 +40,13 @@ class ApproachAndInsert:
         self.insert = insert
 
     def pre_insert_tcp(self, ctx: Any, params: InsertParams) -> Pose:
-        """TCP pose that puts the held part's tip APPROACH_HEIGHT above the estimated goal."""
+        """TCP pose that puts the held part's tip APPROACH_HEIGHT above the estimated goal,
+        for the grasp the world model currently has (the part may have turned in the hand
+        during the transfer); the nominal grasp if the part is not booked as held."""
         goal = params.goal if params.goal is not None else estimated_goal(ctx, params.part)
-        mo = services_of(ctx)
-        tcp_from_part = getattr(mo, "tcp_from_held", None) if mo is not None else None
-        if tcp_from_part is None or getattr(mo, "held", None) != params.part:
+        if ctx.world.state.held != params.part:
             return pre_insert_tcp(ctx.task, params.part, goal, APPROACH_HEIGHT)
+        tcp_from_part = ctx.backend.ee_pose().inverse() @ ctx.world.part_pose(params.part)
         depth = ctx.task.part(params.part).goal.depth
         part_above = goal @ Pose((0.0, 0.0, depth + APPROACH_HEIGHT))
         return part_above @ tcp_from_part.inverse()
@@ -77,6 +80,10 @@ class ApproachAndInsert:
                 moved = yield from plan_and_execute(ctx, ans.solutions)
                 if not moved.ok:
                     return moved
+            for _ in range(ALIGN_TRIES):  # the part can swing in the fingers while moving
+                if not self._off_pre_insert(ctx, params):
+                    break
+                yield from linear(be, self.pre_insert_tcp(ctx, params), speed=RETREAT_SPEED)
         result = yield from self.insert.execute(ctx, params)
         if not result.ok and ctx.world.state.held == params.part:
             # Leave the hole so that a recovery (retry, regrasp) starts free of contact.
@@ -84,6 +91,9 @@ class ApproachAndInsert:
             up = Pose((target.p + [0.0, 0.0, RETREAT_CLEARANCE]).tolist(), be.ee_pose().orientation)
             yield from linear(be, up, speed=RETREAT_SPEED)
         return result
+
+    def _off_pre_insert(self, ctx: Any, params: InsertParams) -> bool:
+        return any(v.reason == "not_at_pre_insert" for v in self.insert.preconditions(ctx, params))
 
     @staticmethod
     def _near_axis(tcp: Pose, target: Pose) -> bool:
