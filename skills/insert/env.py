@@ -260,9 +260,10 @@ class InsertEnv(gym.Env):
         if success:
             reward += 10.0  # Shaping 3: a clear terminal bonus for a finished insertion
         elif reason:
-            # A failed attempt counts as staying where it is until the time limit, so ending
-            # an episode early by jamming is never cheaper than trying.
-            reward += (reward - 1.0) * max(0, self.max_policy_steps - self._steps)
+            # A failed attempt counts as staying where it is until the time limit: ending an
+            # episode early by jamming is never cheaper than trying, and never dearer than
+            # timing out in the same place (a larger penalty made the policy shy of contact).
+            reward += reward * max(0, self.max_policy_steps - self._steps)
         truncated = not terminated and self._steps >= self.max_policy_steps
         self._prev_action = cmd
         obs = self._observe(self.np_random)

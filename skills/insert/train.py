@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     model = PPO(
         "MlpPolicy", venv, seed=args.seed, n_steps=256, batch_size=256, n_epochs=5,
         learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
-        max_grad_norm=0.5, policy_kwargs=dict(net_arch=[64, 64], log_std_init=-1.0),
+        max_grad_norm=0.5, policy_kwargs=dict(net_arch=[64, 64], log_std_init=-1.5),
         tensorboard_log=str(run_dir), verbose=0, device="cpu",
     )
     eval_seeds = list(range(10_000, 10_000 + args.eval_episodes))
