@@ -88,7 +88,9 @@ def markdown(rows: list[dict], meta: dict) -> str:
     methods = sorted({m for r in rows for m in r["results"]}, key=lambda m: (m != "learned", m))
     labels = list(dict.fromkeys(r["case"] for r in rows))
     head = "| joint | clearance (mm) | " + " | ".join(f"{m} @ {n:g} mm/{n:g}°" for n in noises for m in methods) + " |"
-    lines = [f"# INSERT: % inserted ({meta.get('trials')} seeded trials per cell)", "",
+    counts = sorted({d["n"] for r in rows for d in r["results"].values()})
+    lines = [f"# INSERT: % inserted ({'/'.join(map(str, counts))} seeded trials per cell, "
+             f"the same seeds for every method)", "",
              f"Command: `{meta.get('command')}`", "", head,
              "|" + "---|" * (2 + len(noises) * len(methods))]
     for lab in labels:
