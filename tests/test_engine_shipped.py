@@ -120,9 +120,10 @@ def _real_skills():
     return reg, missing
 
 
-def real_oracle_episode(name: str, seed: int, trace_path=None, horizon: int = 25_000):
+def real_oracle_episode(name: str, seed: int, trace_path=None, horizon: int = 25_000,
+                        parts: tuple[str, ...] | None = None):
     """Build the scene, the motion services and the context; run the shipped tree under the
-    oracle with true poses. Returns (EpisodeResult, scene)."""
+    oracle with true poses (only ``parts`` spawned, when given). Returns (EpisodeResult, ctx)."""
     from arch_bt.backends.scene import build_scene
     from skills.motion import MotionServices
 
@@ -130,8 +131,12 @@ def real_oracle_episode(name: str, seed: int, trace_path=None, horizon: int = 25
     if missing:
         raise RuntimeError(f"skills not available: {', '.join(missing)}")
     t = task(name)
+    if parts:
+        from arch_bt.tasks.restrict import restrict_task
+
+        t = restrict_task(t, parts)
     eng = Engine(reg)
-    built = eng.build(eng.load(TREES / f"{name}.yaml"))
+    built = eng.build(eng.load(TREES / f"{name}.yaml", task=t), task=t)
     scene = build_scene(t, seed=seed)
     try:
         services = MotionServices.build(t)
@@ -149,14 +154,16 @@ def real_oracle_episode(name: str, seed: int, trace_path=None, horizon: int = 25
 
 
 @pytest.mark.sim
-@pytest.mark.parametrize("name", ["beam", "stool", "fmb"])
-def test_oracle_episode_end_to_end_in_the_simulator(name, tmp_path):
+@pytest.mark.parametrize("name,parts", [("beam", None), ("stool", None), ("fmb", ("hexagon",))],
+                         ids=["beam", "stool", "fmb-hexagon"])
+def test_oracle_episode_end_to_end_in_the_simulator(name, parts, tmp_path):
+    """FMB is evaluated per object, as in the paper (one peg spawned alone)."""
     _, missing = _real_skills()
     if missing:
         pytest.skip(f"real skills not available yet: {', '.join(missing)}")
     seed = int(os.environ.get("ARCH_ENGINE_SEED", "0"))
-    res, ctx = real_oracle_episode(name, seed, tmp_path / f"{name}.jsonl")
+    res, ctx = real_oracle_episode(name, seed, tmp_path / f"{name}.jsonl", parts=parts)
     trace = read_trace(tmp_path / f"{name}.jsonl")
     assert trace.complete
     assert res.ok, f"{name} seed {seed}: {res.reason}"
-    assert ctx.world.state.done == set(task(name).movable_parts)
+    assert ctx.world.state.done == set(parts or task(name).movable_parts)
