@@ -1,0 +1,66 @@
+"""Benchmark: wall time of a suite with 1 and 2 workers, and simulated time over wall time.
+
+    .venv/bin/python bench/suite_speed.py --suites scenarios/beam.yaml scenarios/stool.yaml \
+        --workers 1 2 --out results/suite_speed.json [--trials N]
+
+Each (suite, workers) pair runs in a fresh output folder; the JSON records the wall time of the
+whole suite, the mean per-trial sim/wall ratio, SR and SPL, and the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import tempfile
+import time
+from pathlib import Path
+
+from arch_bt.suite.episode import check_suite, run_trial, suite_parts
+from arch_bt.suite.report import build_report
+from arch_bt.suite.runner import machine_info, run_suite
+from arch_bt.suite.spec import load_suite
+
+log = logging.getLogger("bench.suite_speed")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--suites", type=Path, nargs="+",
+                    default=[Path("scenarios/beam.yaml"), Path("scenarios/stool.yaml")])
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--trials", type=int, default=None, help="override the suites' trial count")
+    ap.add_argument("--out", type=Path, default=Path("results/suite_speed.json"))
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.WARNING, format="%(message)s")
+    log.setLevel(logging.INFO)
+    rows = []
+    for path in args.suites:
+        suite = load_suite(path)
+        check_suite(suite)
+        if args.trials is not None:
+            suite = dataclasses.replace(suite, trials=args.trials)
+        for w in args.workers:
+            with tempfile.TemporaryDirectory(prefix="suite_speed_") as tmp:
+                t0 = time.perf_counter()
+                recs = run_suite(suite, Path(tmp), run_trial, workers=w, progress=False)
+                wall = time.perf_counter() - t0
+            s = build_report(suite, recs, suite_parts(suite))["summary"]
+            row = {"suite": suite.name, "workers": w, "trials": len(recs), "wall_s": wall,
+                   "sim_s_total": sum(r.sim_s for r in recs),
+                   "sim_over_wall_per_worker": s["real_time_factor"],
+                   "sim_over_wall_suite": sum(r.sim_s for r in recs) / wall,
+                   "sr": s["sr"], "spl": s["spl"], "errors": s["errors"]}
+            rows.append(row)
+            log.info("%s x%d workers: %d trials in %.0f s, sim/wall %.1f per worker, SR %.0f %%",
+                     suite.name, w, len(recs), wall, row["sim_over_wall_per_worker"],
+                     100 * row["sr"])
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"benchmark": "suite_speed", "machine": machine_info(),
+                                    "results": rows}, indent=2))
+    log.info("wrote %s", args.out)
+
+
+if __name__ == "__main__":
+    main()
