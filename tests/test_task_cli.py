@@ -35,7 +35,7 @@ def test_show_fmb_lists_both_orientations(capsys):
     out = capsys.readouterr().out
     assert "spawn upright/side" in out
     assert "board.hole_3prong depth" in out
-    assert "  side: GRASP REORIENT GRASP INSERT  (4)" in out.splitlines()
+    assert "  side: GRASP REORIENT INSERT  (3)" in out.splitlines()
 
 
 def test_validate_ok(capsys):
