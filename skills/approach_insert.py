@@ -28,6 +28,7 @@ RETREAT_CLEARANCE = 0.02
 RETREAT_SPEED = 0.03  # m/s
 NEAR_AXIS = 0.01  # m: a TCP this close to the pre-insert axis, below it, is still at the hole
 ALIGN_TRIES = 2  # straight-line corrections onto the pre-insert pose after the transfer
+LOST_GRIP_WIDTH = 0.003  # m: fingers closer than this (or half the part's width) hold nothing
 
 
 class ApproachAndInsert:
@@ -51,9 +52,21 @@ class ApproachAndInsert:
         part_above = goal @ Pose((0.0, 0.0, depth + APPROACH_HEIGHT))
         return part_above @ tcp_from_part.inverse()
 
+    def _lost_grip(self, ctx: Any, params: InsertParams) -> bool:
+        """The part is booked as held but the fingers have closed past it: it slipped out.
+        The gripper's own width is the sensor a real robot has for this."""
+        if ctx.world.state.held != params.part:
+            return False
+        width = ctx.task.geometry(params.part).grasp_width or 0.0
+        return ctx.backend.gripper_width() < max(LOST_GRIP_WIDTH, 0.5 * width)
+
     def preconditions(self, ctx: Any, params: InsertParams) -> list[Violation]:
         """The insertion's own conditions, except being at the pre-insert pose (the transfer
-        gets there), plus a collision-free, reachable pre-insert pose."""
+        gets there), plus a collision-free, reachable pre-insert pose. A lost grip is not a
+        precondition: ``execute`` notices it and books the hand empty, so that the arbiter can
+        choose a regrasp."""
+        if self._lost_grip(ctx, params):
+            return []
         out = [v for v in self.insert.preconditions(ctx, params) if v.reason != "not_at_pre_insert"]
         if out:
             return out
@@ -66,6 +79,12 @@ class ApproachAndInsert:
 
     def execute(self, ctx: Any, params: InsertParams) -> SkillRun:
         be = ctx.backend
+        if self._lost_grip(ctx, params):
+            # The robot notices the slip: the hand is empty, and the part must be found again.
+            ctx.world.state.held = None
+            ctx.world.refresh([params.part])
+            return SkillResult.failure("grasp_slip", f"{params.part} slipped out of the hand "
+                                       f"(fingers at {be.gripper_width() * 1000:.1f} mm)")
         if [v for v in self.insert.preconditions(ctx, params) if v.reason == "not_at_pre_insert"]:
             violations = self.preconditions(ctx, params)
             if violations:

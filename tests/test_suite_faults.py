@@ -120,3 +120,26 @@ def test_primitive_ends_reach_fault_listeners_with_the_params_of_their_start():
     ev.emit("primitive_end", node, skill="INSERT", outcome="failure")
     assert seen == [("primitive_start", "leg_1"), ("primitive_end", "leg_1")]
     assert len(ev.drain()) == 2  # the engine's own bus still gets everything
+
+
+@pytest.mark.sim
+def test_insert_notices_a_part_that_slipped_out_and_books_the_hand_empty(backend):
+    from arch_bt.skill import run_to_completion
+    from skills.approach_insert import ApproachAndInsert
+    from skills.insert.scripted import ScriptedInsert
+    from skills.insert.skill import InsertSkill
+    from skills.motion import MotionContext, MotionServices
+
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    for name in task.fixed_parts:
+        backend.add_part(name, task.geometry(name), task.fixed_pose(name), fixed=True)
+    backend.add_part("leg_1", task.geometry("leg_1"), Pose((0.45, -0.3, 0.0601)))
+    backend.gripper_command(0.0, 30.0)  # the hand closes on nothing
+    backend.step(60)
+    world = GroundTruthWorld(backend)
+    world.state.held = "leg_1"  # but the robot still books the leg as held
+    ctx = MotionContext(backend, world, task, MotionServices.build(task))
+    skill = ApproachAndInsert(InsertSkill(strategy=ScriptedInsert()))
+    assert skill.preconditions(ctx, skill.Params(part="leg_1")) == []  # feasible: it finds out
+    res = run_to_completion(skill.execute(ctx, skill.Params(part="leg_1")), backend, 100)
+    assert res.reason == "grasp_slip" and world.state.held is None
