@@ -73,6 +73,7 @@ def test_grasp_slip_drops_the_part_through_the_physics(backend):
     fb.gripper_command(0.0, 30.0)  # a skill re-commanding its force cannot hold during the slip
     fb.step(100)
     assert backend.body_pose("leg_1").p[2] < z0 - 0.1  # fell out of the hand
+    assert backend.gripper_width() < 0.003  # and the fingers closed on nothing (detectable)
     assert [e["kind"] for e in fb.log.events] == ["grasp_slip"]
 
 

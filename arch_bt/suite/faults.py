@@ -86,7 +86,9 @@ class FaultyBackend:
                 if f.kind == "grasp_slip" and (f.part in (None, part)) \
                         and self._rng.random() < f.probability:
                     self._slip_until = self.sim_time + SLIP_S
-                    self._inner.gripper_command(self._inner.gripper_width(), SLIP_FORCE)
+                    # The fingers keep closing but with almost no force: the part slides out
+                    # and the fingers close on nothing, as a force-controlled gripper would.
+                    self._inner.gripper_command(0.0, SLIP_FORCE)
                     self.log.add("grasp_slip", self.sim_time, part=part)
 
     def step(self, n: int = 1) -> None:
@@ -94,6 +96,8 @@ class FaultyBackend:
             t = self.sim_time
             if self._slip_until is not None and t >= self._slip_until:
                 self._slip_until = None
+                g = getattr(self._inner, "workcell", None)
+                self._inner.gripper_command(0.0, g.gripper.grasp_force if g else 30.0)
             for k, f in enumerate(self._faults):
                 if f.kind == "push" and f.at_s is not None and k not in self._pushed_at \
                         and t >= f.at_s:
