@@ -80,11 +80,7 @@ class ApproachAndInsert:
     def execute(self, ctx: Any, params: InsertParams) -> SkillRun:
         be = ctx.backend
         if self._lost_grip(ctx, params):
-            # The robot notices the slip: the hand is empty, and the part must be found again.
-            ctx.world.state.held = None
-            ctx.world.refresh([params.part])
-            return SkillResult.failure("grasp_slip", f"{params.part} slipped out of the hand "
-                                       f"(fingers at {be.gripper_width() * 1000:.1f} mm)")
+            return self._slipped(ctx, params)
         if [v for v in self.insert.preconditions(ctx, params) if v.reason == "not_at_pre_insert"]:
             violations = self.preconditions(ctx, params)
             if violations:
@@ -99,6 +95,8 @@ class ApproachAndInsert:
                 moved = yield from plan_and_execute(ctx, ans.solutions)
                 if not moved.ok:
                     return moved
+            if self._lost_grip(ctx, params):  # it can also fall out during the transfer
+                return self._slipped(ctx, params)
             for _ in range(ALIGN_TRIES):  # the part can swing in the fingers while moving
                 if not self._off_pre_insert(ctx, params):
                     break
@@ -110,6 +108,14 @@ class ApproachAndInsert:
             up = Pose((target.p + [0.0, 0.0, RETREAT_CLEARANCE]).tolist(), be.ee_pose().orientation)
             yield from linear(be, up, speed=RETREAT_SPEED)
         return result
+
+    @staticmethod
+    def _slipped(ctx: Any, params: InsertParams) -> SkillResult:
+        """The robot notices the slip: the hand is empty, and the part must be found again."""
+        ctx.world.state.held = None
+        ctx.world.refresh([params.part])
+        return SkillResult.failure("grasp_slip", f"{params.part} slipped out of the hand "
+                                   f"(fingers at {ctx.backend.gripper_width() * 1000:.1f} mm)")
 
     def _off_pre_insert(self, ctx: Any, params: InsertParams) -> bool:
         return any(v.reason == "not_at_pre_insert" for v in self.insert.preconditions(ctx, params))
