@@ -14,8 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
@@ -24,6 +22,7 @@ import pybullet as p
 
 from arch_bt.backends.scene import build_scene
 from arch_bt.cad.registry import clear_cache
+from arch_bt.suite.runner import machine_info
 from arch_bt.tasks import load_task
 
 REPO = Path(__file__).resolve().parent.parent
@@ -31,9 +30,7 @@ log = logging.getLogger("bench.workcell_speed")
 
 
 def machine() -> dict:
-    return {"platform": platform.platform(), "python": platform.python_version(),
-            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-            "pybullet_api": p.getAPIVersion()}
+    return machine_info() | {"pybullet_api": p.getAPIVersion()}
 
 
 def measure(task_name: str, repeats: int) -> dict:
