@@ -8,6 +8,7 @@ that a caller can re-observe or refuse to grasp; an estimate is never silently g
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -16,11 +17,11 @@ import numpy as np
 from arch_bt.geometry import Pose
 from perception.cloud import part_cloud
 from perception.errors import PerceptionConfigError
-from perception.global_reg import GlobalConfig, global_estimate
+from perception.global_reg import GlobalConfig, Hypothesis, coarse_source, global_estimate, icp_polish
 from perception.models import ModelCloud
 from perception.refine import RefineConfig, chamfer_refine
 from perception.sensor import Observation
-from perception.symmetry import canonicalize
+from perception.symmetry import alternative_maps, canonicalize, pose_error
 from perception.verify import Evidence, ModelIndex, ViewContext, evaluate
 
 log = logging.getLogger(__name__)
@@ -40,11 +41,19 @@ class EstimatorConfig:
     min_points: int = 40
     min_fitness: float = 0.85
     max_residual_m: float = 0.0025
-    max_violation: float = 0.12
-    ambiguity_margin: float = 0.02  # score gap to a distinct runner-up below which it's ambiguous
+    max_violation: float = 0.2
+    # A distinct runner-up (not a symmetry-equivalent of the winner: another face assignment,
+    # the part end for end, upside down) whose score is within `ambiguity_margin` of the
+    # winner's leaves the choice to the one-way Chamfer distance; when that differs by less than
+    # `chamfer_margin_m` (RMS) as well, the view cannot tell them apart: ambiguous.
+    ambiguity_margin: float = 0.15
+    chamfer_margin_m: float = 0.00015
     global_cfg: GlobalConfig = field(default_factory=GlobalConfig)
     refine_cfg: RefineConfig = field(default_factory=RefineConfig)
-    refine_top: int = 2  # hypotheses refined before the final choice
+    refine_seeds: int = 2  # best global hypotheses refined (the best refined one is the pick)
+    refine_top: int = 3  # distinct hypotheses (modulo symmetry) refined before the final choice
+    refine_window: float = 0.15  # ... if their score is within this of the refined best's
+    flip_hypotheses: bool = True  # also try the winner's look-alikes (symmetry.alternative_maps)
 
     def __post_init__(self) -> None:
         if not 0 < self.voxel_m <= 0.01:
@@ -54,10 +63,13 @@ class EstimatorConfig:
         for k in ("min_fitness", "max_violation"):
             if not 0 <= getattr(self, k) <= 1:
                 raise PerceptionConfigError(f"{k}: {getattr(self, k)} is out of range [0, 1]")
+        if not self.chamfer_margin_m >= 0:
+            raise PerceptionConfigError(f"chamfer_margin_m: must be >= 0, got {self.chamfer_margin_m}")
         if not self.max_residual_m > 0:
             raise PerceptionConfigError(f"max_residual_m: must be > 0, got {self.max_residual_m}")
-        if self.refine_top < 1:
-            raise PerceptionConfigError(f"refine_top: must be >= 1, got {self.refine_top}")
+        if self.refine_top < 1 or self.refine_seeds < 1:
+            raise PerceptionConfigError(f"refine_top, refine_seeds: must be >= 1, got "
+                                        f"{self.refine_top}, {self.refine_seeds}")
 
 
 @dataclass(frozen=True)
@@ -73,6 +85,10 @@ class PoseEstimate:
     poor: bool
     reasons: tuple[str, ...]  # why poor (empty when good)
     seconds: float
+    # separation from the best distinct rival (not a symmetry-equivalent): view-score gap and
+    # one-way Chamfer gap (m); inf when there was none
+    rival_score_gap: float = math.inf
+    rival_chamfer_gap_m: float = math.inf
 
     @property
     def confidence(self) -> float:
@@ -111,14 +127,33 @@ class PoseEstimator:
             return poor([TOO_FEW_POINTS])
         index = self._index[name]
         view = ViewContext.build(obs.depth, obs.masks[name], obs.intrinsics, obs.world_from_camera)
-        hyps = global_estimate(cloud.points, index, view, cfg.global_cfg)
-        refined = []
-        for h in hyps[: cfg.refine_top]:
-            r = chamfer_refine(cloud.points, index.model, h.T_wm, cloud.camera_position,
-                               cfg.refine_cfg)
-            refined.append((evaluate(cloud.points, index, r.T_wm, view), r.T_wm))
-        refined.sort(key=lambda e: -e[0].score())
-        ev, T = refined[0]
+        pool = global_estimate(cloud.points, index, view, cfg.global_cfg)
+        # the best global hypotheses are refined even when they are near one another: a one-way
+        # Chamfer fit has flat directions (a large face slides in its plane), where the
+        # refinement stops depends on its start, and the view score picks the better end point
+        refined = sorted((self._refine(cloud, index, view, h) for h in pool[: cfg.refine_seeds]),
+                         key=lambda h: -h.evidence.score())
+        best = refined[0]
+        refined = [best] + [h for h in refined[1:]
+                            if not self._equivalent(index.model, h.T_wm, best.T_wm)]
+        # rivals: the other classes of the global stage and the refined pose's look-alikes (end
+        # for end, upside down, ...: a partial view may fit both); the close ones are refined
+        # too, so that the choice is between refined poses
+        others = list(pool)
+        if cfg.flip_hypotheses:
+            others = others + self._look_alikes(cloud.points, index, view, best.T_wm)
+        others = self._classes(index.model, [h for h in others if not any(
+            self._equivalent(index.model, h.T_wm, r.T_wm) for r in refined)])
+        for h in others[: max(0, cfg.refine_top - len(refined))]:
+            if best.evidence.score() - h.evidence.score() < cfg.refine_window:
+                r = self._refine(cloud, index, view, h)
+                if not self._equivalent(index.model, r.T_wm, best.T_wm):
+                    refined.append(r)
+        refined.sort(key=lambda h: -h.evidence.score())
+        rivals = refined[1:] + [h for h in others if not any(
+            self._equivalent(index.model, h.T_wm, r.T_wm) for r in refined)]
+        winner, ambiguous, gaps = self._decide(refined[0], rivals)
+        ev, T = winner.evidence, winner.T_wm
         reasons = []
         if ev.fitness < cfg.min_fitness:
             reasons.append(LOW_FITNESS)
@@ -126,24 +161,74 @@ class PoseEstimator:
             reasons.append(HIGH_RESIDUAL)
         if ev.violation > cfg.max_violation:
             reasons.append(INCONSISTENT_VIEW)
-        runner = [e for e in refined[1:] + [(h.evidence, h.T_wm) for h in hyps[cfg.refine_top:]]
-                  if not self._equivalent(index.model, e[1], T)]
-        if runner and ev.score() - max(e[0].score() for e in runner) < cfg.ambiguity_margin:
+        if ambiguous:
             reasons.append(AMBIGUOUS)
         pose = canonicalize(Pose.from_matrix(T), index.model, reference)
         est = PoseEstimate(name, pose, ev.fitness, ev.residual_m, ev.violation, n,
-                           bool(reasons), tuple(reasons), time.perf_counter() - t0)
+                           bool(reasons), tuple(reasons), time.perf_counter() - t0, *gaps)
         if est.poor:
             log.info("poor estimate of %s: %s (fitness %.2f, residual %.1f mm, violation %.2f)",
                      name, ", ".join(reasons), ev.fitness, ev.residual_m * 1e3, ev.violation)
         return est
 
-    @staticmethod
-    def _equivalent(model: ModelCloud, A: np.ndarray, B: np.ndarray, tol_m: float = 0.004) -> bool:
-        """Two poses put the model's surface in (nearly) the same place (symmetry-aware)."""
-        from perception.symmetry import add_s
+    def _classes(self, model: ModelCloud, hyps: list[Hypothesis]) -> list[Hypothesis]:
+        """The best hypothesis of each class modulo the part's symmetry, best first."""
+        out: list[Hypothesis] = []
+        for h in sorted(hyps, key=lambda h: -h.evidence.score()):
+            if not any(self._equivalent(model, h.T_wm, c.T_wm) for c in out):
+                out.append(h)
+        return out
 
-        return add_s(Pose.from_matrix(A), Pose.from_matrix(B), model, max_points=300) < tol_m
+    def _refine(self, cloud, index: ModelIndex, view: ViewContext, h: Hypothesis) -> Hypothesis:
+        r = chamfer_refine(cloud.points, index.model, h.T_wm, cloud.camera_position,
+                           self.config.refine_cfg)
+        return Hypothesis(r.T_wm, evaluate(cloud.points, index, r.T_wm, view))
+
+    def _look_alikes(self, points: np.ndarray, index: ModelIndex, view: ViewContext,
+                     T_wm: np.ndarray) -> list[Hypothesis]:
+        """The pose ``T_wm`` turned by each look-alike map of the part (end for end, upside
+        down, half a symmetry step; those the shape's symmetry explains are left out), each
+        ICP-polished: a partial view often fits both a pose and its flip, and the grid may
+        converge to the wrong one; these make sure both are refined and compared."""
+        gcfg = self.config.global_cfg
+        src = coarse_source(points, gcfg)
+        out = []
+        for A in alternative_maps(index.model):
+            _, T = icp_polish(src, index, T_wm @ A, gcfg)
+            out.append(Hypothesis(T, evaluate(points, index, T, view)))
+        return out
+
+    def _decide(self, best: Hypothesis, rivals: list[Hypothesis]
+                ) -> tuple[Hypothesis, bool, tuple[float, float]]:
+        """(winner, ambiguous, (score gap, Chamfer gap m) to the nearest rival). ``best`` has the
+        best view score; a rival whose score is within the ambiguity margin is compared by the
+        one-way Chamfer distance instead, and when that is within the Chamfer margin too,
+        nothing in the view separates the two: ambiguous."""
+        cfg = self.config
+        if not rivals:
+            return best, False, (math.inf, math.inf)
+        top = max(rivals, key=lambda h: h.evidence.score())
+        gap = best.evidence.score() - top.evidence.score()
+        close = [r for r in rivals
+                 if best.evidence.score() - r.evidence.score() < cfg.ambiguity_margin]
+        if not close:
+            return best, False, (gap, abs(top.evidence.chamfer_m - best.evidence.chamfer_m))
+        cands = sorted([best] + close, key=lambda h: h.evidence.chamfer_m)
+        winner, second = cands[0], cands[1]
+        dc = second.evidence.chamfer_m - winner.evidence.chamfer_m
+        return winner, dc < cfg.chamfer_margin_m, (gap, dc)
+
+    @staticmethod
+    def _equivalent(model: ModelCloud, A: np.ndarray, B: np.ndarray, tol_m: float = 0.008,
+                    tol_rad: float = math.radians(10)) -> bool:
+        """Two poses are the same up to the part's symmetry (the symmetry-aware pose distance;
+        not ADD-S, which calls a box with a socket and the same box end for end "the same"
+        because their surfaces nearly coincide). The translation tolerance is generous: a
+        one-way Chamfer fit lets a large flat face slide in its plane by the mask's erosion
+        (measured: two fits of an upright foot 4.5 mm apart, both within 3 mm of the truth);
+        that is accuracy, not a discrete look-alike, and must not count as ambiguity."""
+        t, r = pose_error(Pose.from_matrix(A), Pose.from_matrix(B), model)
+        return t < tol_m and r < tol_rad
 
 
 __all__ = ["PoseEstimator", "PoseEstimate", "EstimatorConfig", "NOT_VISIBLE", "TOO_FEW_POINTS",

@@ -103,26 +103,37 @@ def _initial_translation(model_pts: np.ndarray, R: np.ndarray, centroid: np.ndar
     return t
 
 
+def coarse_source(points_w: np.ndarray, cfg: GlobalConfig):
+    """The observed cloud as ICP's source at the grid stage's resolution."""
+    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_w))
+    return src.voxel_down_sample(cfg.coarse_voxel_m) if cfg.coarse_voxel_m > 0 else src
+
+
+def icp_polish(src, index: ModelIndex, T_wm: np.ndarray, cfg: GlobalConfig) -> tuple[float, np.ndarray]:
+    """ICP of the observed cloud ``src`` onto the model from the part pose ``T_wm``; returns
+    (ICP rank: fitness - normalised inlier RMSE, polished part pose)."""
+    tgt = index.coarse_o3d(cfg.coarse_voxel_m)
+    crit = _reg.ICPConvergenceCriteria(max_iteration=cfg.icp_iterations)
+    est = (_reg.TransformationEstimationPointToPlane() if cfg.point_to_plane
+           else _reg.TransformationEstimationPointToPoint())
+    r = _reg.registration_icp(src, tgt, cfg.icp_distance_m, np.linalg.inv(T_wm), est, crit)
+    # ICP's own fitness and inlier RMSE rank cheaply; only the best go to the verifier
+    return r.fitness - r.inlier_rmse / cfg.icp_distance_m, np.linalg.inv(r.transformation)
+
+
 def global_estimate(points_w: np.ndarray, index: ModelIndex, view: ViewContext,
                     cfg: GlobalConfig = GlobalConfig()) -> list[Hypothesis]:
     """Best ``cfg.keep`` hypotheses, best first. Needs a non-empty cloud."""
     model = index.model
-    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_w))
-    if cfg.coarse_voxel_m > 0:
-        src = src.voxel_down_sample(cfg.coarse_voxel_m)
-    tgt = index.coarse_o3d(cfg.coarse_voxel_m)
+    src = coarse_source(points_w, cfg)
+    model_pts = np.asarray(index.coarse_o3d(cfg.coarse_voxel_m).points)
     centroid = points_w.mean(axis=0)
-    model_pts = np.asarray(tgt.points)
-    crit = _reg.ICPConvergenceCriteria(max_iteration=cfg.icp_iterations)
-    est = (_reg.TransformationEstimationPointToPlane() if cfg.point_to_plane
-           else _reg.TransformationEstimationPointToPoint())
+
     def icp(R: np.ndarray) -> tuple[float, np.ndarray]:
         T_wm = np.eye(4)
         T_wm[:3, :3] = R
         T_wm[:3, 3] = _initial_translation(model_pts, R, centroid, view)
-        r = _reg.registration_icp(src, tgt, cfg.icp_distance_m, np.linalg.inv(T_wm), est, crit)
-        # ICP's own fitness and inlier RMSE rank cheaply; only the best go to the verifier
-        return r.fitness - r.inlier_rmse / cfg.icp_distance_m, np.linalg.inv(r.transformation)
+        return icp_polish(src, index, T_wm, cfg)
 
     converged = sorted((icp(R) for R in rotation_grid(model, cfg.grid_size)), key=lambda c: -c[0])
     out = [Hypothesis(T, evaluate(points_w, index, T, view))
@@ -159,5 +170,5 @@ def _distinct(hyps: list[Hypothesis], keep: int, t_tol: float = 0.003,
     return chosen
 
 
-__all__ = ["GlobalConfig", "Hypothesis", "global_estimate", "rotation_grid",
+__all__ = ["GlobalConfig", "Hypothesis", "global_estimate", "coarse_source", "icp_polish", "rotation_grid",
            "super_fibonacci_rotations"]

@@ -17,6 +17,7 @@ refinement moves the pose by a few degrees, never enough to turn unseen faces to
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,12 +29,19 @@ from perception.models import ModelCloud
 
 @dataclass(frozen=True)
 class RefineConfig:
-    iterations: int = 30
+    iterations: int = 30  # at most
     lr: float = 0.02  # per unit of the scaled twist
     truncate_m: float = 0.004
     max_observed: int = 400
     max_model: int = 1500
     facing_cos: float = -0.2  # keep model samples with n . to_camera > this at the start
+    # early stop: the best loss improved by less than `stop_rel` (relative) over the last
+    # `stop_window` iterations and the twist moved less than `stop_step` (rad, or part radii)
+    # meanwhile (an ICP-polished seed is usually settled after 10-15 iterations)
+    stop_rel: float = 0.01
+    stop_window: int = 5
+    stop_step: float = 0.002
+    threads: int = 1  # torch intra-op threads while refining (tiny tensors: 1 is fastest)
 
 
 def hat(w: torch.Tensor) -> torch.Tensor:
@@ -90,6 +98,45 @@ class RefineResult:
     iterations: int
 
 
+def _adam(obs: torch.Tensor, mod: torch.Tensor, scale: float, nearest, loss0: float,
+          cfg: RefineConfig) -> tuple[tuple[float, np.ndarray], list[float], int]:
+    """Adam on the twist (written out: torch.optim's per-step bookkeeping costs more than this
+    6-parameter problem, and its first use imports torch._dynamo, ~2 s) with a cosine learning
+    rate and an early stop. Returns ((best loss, best twist), best-loss history, iterations)."""
+    b1, b2, eps = 0.9, 0.999, 1e-8
+    xi = torch.zeros(6, dtype=obs.dtype, requires_grad=True)
+    m = torch.zeros(6, dtype=obs.dtype)
+    v = torch.zeros(6, dtype=obs.dtype)
+    best = (loss0, np.zeros(6))
+    history = [loss0]
+    path = [np.zeros(6)]
+    it = 0
+    for it in range(1, cfg.iterations + 1):
+        j = nearest(xi.detach().numpy())
+        R, t = se3_exp(torch.cat([xi[:3], xi[3:] * scale]))
+        # only the matched samples are moved: the same loss and gradient as moving all of them
+        d2 = (obs - (mod[j] @ R.T + t)).pow(2).sum(dim=1)
+        loss = d2.clamp(max=cfg.truncate_m**2).mean()
+        lv = loss.item()
+        if lv < best[0]:
+            best = (lv, xi.detach().numpy().copy())
+        history.append(best[0])
+        path.append(xi.detach().numpy().copy())
+        w = cfg.stop_window
+        if (len(history) > w and history[-w - 1] - best[0] < cfg.stop_rel * history[-w - 1]
+                and np.abs(path[-1] - path[-w - 1]).max() < cfg.stop_step):
+            break
+        (g,) = torch.autograd.grad(loss, xi)
+        lr = cfg.lr * 0.5 * (1 + math.cos(math.pi * (it - 1) / cfg.iterations))
+        with torch.no_grad():
+            m.mul_(b1).add_(g, alpha=1 - b1)
+            v.mul_(b2).addcmul_(g, g, value=1 - b2)
+            mh = m / (1 - b1**it)
+            vh = v / (1 - b2**it)
+            xi -= lr * mh / (vh.sqrt() + eps)
+    return best, history, it
+
+
 def chamfer_refine(points_w: np.ndarray, model: ModelCloud, T0: np.ndarray, camera: np.ndarray,
                    cfg: RefineConfig = RefineConfig()) -> RefineResult:
     """Refine the part pose ``T0`` (part -> world) against observed world points (N,3)."""
@@ -105,9 +152,6 @@ def chamfer_refine(points_w: np.ndarray, model: ModelCloud, T0: np.ndarray, came
     dt = torch.float64
     obs = torch.as_tensor(obs_np - c, dtype=dt)  # (N,3) centred
     mod = torch.as_tensor(M_np - c, dtype=dt)  # (M,3) posed at T0, centred
-    xi = torch.zeros(6, dtype=dt, requires_grad=True)
-    opt = torch.optim.Adam([xi], lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.iterations)
     tree = cKDTree(M_np - c)
     obs_c = obs_np - c
 
@@ -118,19 +162,14 @@ def chamfer_refine(points_w: np.ndarray, model: ModelCloud, T0: np.ndarray, came
         _, j = tree.query((obs_c - t) @ R)  # R^T (p - t), row-wise
         return torch.as_tensor(j)
 
-    with torch.no_grad():
-        loss0 = float(one_way_chamfer(obs, mod, cfg.truncate_m, nearest(np.zeros(6))))
-    best = (loss0, np.zeros(6))
-    for _ in range(cfg.iterations):
-        j = nearest(xi.detach().numpy())
-        R, t = se3_exp(torch.cat([xi[:3], xi[3:] * scale]))
-        loss = one_way_chamfer(obs, mod @ R.T + t, cfg.truncate_m, j)
-        if loss.item() < best[0]:
-            best = (loss.item(), xi.detach().numpy().copy())
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(cfg.threads)
+    try:
+        with torch.no_grad():
+            loss0 = float(one_way_chamfer(obs, mod, cfg.truncate_m, nearest(np.zeros(6))))
+        best, history, it = _adam(obs, mod, scale, nearest, loss0, cfg)
+    finally:
+        torch.set_num_threads(threads)
     with torch.no_grad():
         x = torch.as_tensor(best[1], dtype=dt)
         R, t = se3_exp(torch.cat([x[:3], x[3:] * scale]))
@@ -139,7 +178,7 @@ def chamfer_refine(points_w: np.ndarray, model: ModelCloud, T0: np.ndarray, came
     D = np.eye(4)
     D[:3, :3] = R
     D[:3, 3] = t + c - R @ c
-    return RefineResult(D @ T0, loss0, best[0], cfg.iterations)
+    return RefineResult(D @ T0, loss0, best[0], it)
 
 
 __all__ = ["RefineConfig", "RefineResult", "chamfer_refine", "se3_exp", "one_way_chamfer"]

@@ -10,12 +10,15 @@ the axis (the star's origin is its bounding-box centre).
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 
 from arch_bt.geometry import Pose, rotation_angle
 from perception.models import ModelCloud, flip_rotation
+
+log = logging.getLogger(__name__)
 
 
 def _rz(a: float) -> np.ndarray:
@@ -87,6 +90,124 @@ def pose_error(estimate: Pose, truth: Pose, model: ModelCloud) -> tuple[float, f
     return e.distance_to(truth)
 
 
+def symmetry_excess(model: ModelCloud, T: np.ndarray) -> float:
+    """How far (m) the part-frame map ``T`` (4,4) is from mapping the model's point set onto
+    itself: the mean nearest-neighbour distance from the mapped even samples to the odd ones,
+    minus the same distance unmapped (the sampling's own floor). ~0 for a true symmetry; a map
+    the shape lacks moves some surface off the surface (measured: >= 0.2 mm for the nearest
+    misses, e.g. a hexagon turned 45 deg or a star turned 90 deg; the real symmetries all
+    stay within 0.03 mm)."""
+    A = model.points[::2]
+    tree = _tree(model)
+    base = float(tree.query(A)[0].mean())
+    return float(tree.query(A @ T[:3, :3].T + T[:3, 3])[0].mean()) - base
+
+
+_TREES: dict[int, object] = {}
+
+
+def _tree(model: ModelCloud):
+    """KD-tree of the model's odd samples, cached per model object."""
+    from scipy.spatial import cKDTree
+
+    key = id(model)
+    hit = _TREES.get(key)
+    if hit is None or hit[0] is not model:
+        hit = (model, cKDTree(model.points[1::2]))
+        _TREES[key] = hit
+    return hit[1]
+
+
+def is_symmetry(model: ModelCloud, T: np.ndarray, tol_m: float = 0.0001) -> bool:
+    """The model's point set maps onto itself under ``T`` (see :func:`symmetry_excess`)."""
+    return symmetry_excess(model, T) < tol_m
+
+
+def measure_point_symmetry(model: ModelCloud, max_order: int = 12,
+                           tol_m: float = 0.0001) -> tuple[int, float | None]:
+    """The symmetry group of the model's points about the vertical axis through
+    ``model.centre``: (z order, 0 = continuous; flip axis angle from part x, or None). The CAD
+    metadata may be incomplete (``PartGeometry`` declares the star and the arch without their
+    180 deg turn about part y); this reads the group off the shape itself."""
+    c = model.centre
+
+    def sym(R: np.ndarray) -> bool:
+        return is_symmetry(model, _about_centre(R, c), tol_m)
+
+    if all(sym(_rz(a)) for a in np.radians([7.0, 23.0, 61.0, 97.0, 151.0])):
+        order = 0
+    else:
+        # every multiple must map onto itself: a sampled hexagon turned by 360/7 deg is only
+        # 8.6 deg off a symmetry, within the sampling's resolution, but twice that is not
+        order = next((k for k in range(max_order, 1, -1)
+                      if all(sym(_rz(2 * math.pi * j / k)) for j in range(1, k))), 1)
+    step = math.pi if order in (0, 1) else math.pi / order  # flip axes repeat after pi / order
+    for a in np.arange(0.0, step, math.radians(7.5) if order in (0, 1) else step / 12):
+        if sym(flip_rotation(float(a))):
+            return order, float(a)
+    return order, None
+
+
+def with_true_symmetry(model: ModelCloud) -> ModelCloud:
+    """``model`` with the symmetry group measured from its points when it differs from the
+    declared one (logged); unchanged otherwise."""
+    order, flip = measure_point_symmetry(model)
+    same_flip = (flip is None) == (model.flip_axis is None) and (
+        flip is None or is_symmetry(model, _about_centre(flip_rotation(model.flip_axis),
+                                                         model.centre)))
+    if order == model.z_symmetry_order and same_flip:
+        return model
+    log.info("%s: declared symmetry (z order %d, flip %s) is not the shape's (z order %d, flip "
+             "axis %s deg); using the shape's", model.name, model.z_symmetry_order,
+             model.flip_axis, order, None if flip is None else round(math.degrees(flip), 1))
+    return model.with_symmetry(order, flip)
+
+
+def look_alike_centre(model: ModelCloud) -> np.ndarray:
+    """The point the look-alike maps turn about: on the symmetry axis (``model.centre``'s x, y)
+    for an n-fold part, else the bounding box's centre; at the bounding box's mid-height. A
+    flip about the surface centroid instead would move a foot by twice its centroid's offset
+    (1.7 mm towards the socket end): when the camera sees neither end face, nothing in the
+    cloud corrects that, and the look-alike would be judged on a wrong offset rather than on
+    its shape."""
+    lo, hi = model.points.min(axis=0), model.points.max(axis=0)
+    c = (lo + hi) / 2
+    if model.z_symmetry_order != 1:
+        c[:2] = model.centre[:2]
+    return c
+
+
+def alternative_maps(model: ModelCloud, tol_m: float = 0.0001) -> list[np.ndarray]:
+    """Part-frame maps (4,4) that a partial view can confuse with the truth but that are NOT
+    symmetries of the shape: the half turns about part x, y and z (end for end, upside down)
+    and, for an n-fold part, the turn by half a symmetry step (pi / n), about
+    :func:`look_alike_centre`; one representative per class modulo the symmetry group (checked
+    on the model's points). Cached per model."""
+    key = ("alt", id(model))
+    hit = _TREES.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    c = look_alike_centre(model)
+    n = model.z_symmetry_order
+    rots = [_rz(math.pi), flip_rotation(0.0), flip_rotation(math.pi / 2)]
+    if n >= 2:
+        rots.append(_rz(math.pi / n))
+    out: list[np.ndarray] = []
+    for R in rots:
+        T = _about_centre(R, c)
+        # modulo the symmetry: the map's rotation part is what matters (the offset is the
+        # turning point's choice), so compare rotations about the symmetry centre
+        Tc = _about_centre(R, model.centre)
+        if is_symmetry(model, Tc, tol_m):
+            continue
+        if any(is_symmetry(model, np.linalg.inv(_about_centre(A[:3, :3], model.centre)) @ Tc,
+                           tol_m) for A in out):
+            continue  # the same look-alike as one already listed (modulo the symmetry)
+        out.append(T)
+    _TREES[key] = (model, out)
+    return out
+
+
 def add_s(estimate: Pose, truth: Pose, model: ModelCloud, max_points: int = 2000) -> float:
     """ADD-S (m): mean distance from each model point under the estimate to the nearest model
     point under the truth (symmetry-agnostic by construction)."""
@@ -101,4 +222,6 @@ def add_s(estimate: Pose, truth: Pose, model: ModelCloud, max_points: int = 2000
     return float(np.mean(d))
 
 
-__all__ = ["symmetry_transforms", "nearest_equivalent", "canonicalize", "pose_error", "add_s"]
+__all__ = ["symmetry_transforms", "nearest_equivalent", "canonicalize", "pose_error", "add_s",
+           "symmetry_excess", "is_symmetry", "measure_point_symmetry", "with_true_symmetry",
+           "alternative_maps", "look_alike_centre"]

@@ -2,6 +2,8 @@
 
 - **fitness**: fraction of observed points within ``inlier_m`` of the posed model;
 - **residual**: RMS distance (m) of those inliers;
+- **chamfer**: RMS one-way Chamfer distance (observed -> model), truncated (the refinement's
+  objective, on the whole model);
 - **violation**: fraction of the posed model's camera-facing points that the image contradicts,
   either lying clearly *in front of* the observed surface at their pixel (free space: the camera
   would have seen them) or landing, visible, on a pixel that is not this part's (dilated) mask.
@@ -53,6 +55,7 @@ class Evidence:
     fitness: float
     residual_m: float
     violation: float
+    chamfer_m: float = float("inf")  # RMS one-way Chamfer distance, truncated at `truncate_m`
 
     def score(self, violation_weight: float = 1.5) -> float:
         """Higher is better."""
@@ -92,7 +95,7 @@ def facing_points(model: ModelCloud, T_wm: np.ndarray, camera: np.ndarray,
 
 def evaluate(points_w: np.ndarray, index: ModelIndex, T_wm: np.ndarray, view: ViewContext,
              inlier_m: float = 0.003, front_margin_m: float = 0.006,
-             max_facing: int = 600) -> Evidence:
+             max_facing: int = 600, truncate_m: float = 0.004) -> Evidence:
     """Evidence for the model pose ``T_wm`` (part frame -> world) given observed points (N,3)."""
     if len(points_w) == 0:
         return Evidence(0.0, float("inf"), 1.0)
@@ -102,11 +105,12 @@ def evaluate(points_w: np.ndarray, index: ModelIndex, T_wm: np.ndarray, view: Vi
     inl = d < inlier_m
     fitness = float(inl.mean())
     residual = float(np.sqrt(np.mean(d[inl] ** 2))) if inl.any() else float("inf")
+    chamfer = float(np.sqrt(np.mean(np.minimum(d, truncate_m) ** 2)))
     F = facing_points(index.model, T_wm, view.camera_position)
     if len(F) > max_facing:
         F = F[np.linspace(0, len(F) - 1, max_facing).astype(int)]
     if len(F) == 0:
-        return Evidence(fitness, residual, 1.0)
+        return Evidence(fitness, residual, 1.0, chamfer)
     uv, z = project(F, view.intrinsics, view.world_from_camera)
     H, W = view.depth.shape
     col, row = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
@@ -119,7 +123,7 @@ def evaluate(points_w: np.ndarray, index: ModelIndex, T_wm: np.ndarray, view: Vi
     visible_elsewhere = known & (z[inside] < zo + front_margin_m) & ~view.mask[rc, zc]
     bad_inside = in_front | visible_elsewhere
     bad[np.nonzero(inside)[0]] = bad_inside
-    return Evidence(fitness, residual, float(bad.mean()))
+    return Evidence(fitness, residual, float(bad.mean()), chamfer)
 
 
 __all__ = ["ViewContext", "Evidence", "ModelIndex", "evaluate", "facing_points"]

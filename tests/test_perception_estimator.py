@@ -88,9 +88,14 @@ def test_an_empty_or_tiny_mask_is_flagged_never_silently_good(fmb_scene):
 
 
 @pytest.mark.sim
-@pytest.mark.xfail(strict=True, reason="known limitation: with half the mask cut away the arch "
-                   "slides 12 mm along its axis and the view check does not flag it (measured)")
-def test_a_half_occluded_part_is_flagged_or_still_accurate(fmb_scene):
+@pytest.mark.parametrize("cut", [
+    "left",
+    pytest.param("right", marks=pytest.mark.xfail(strict=True, reason=(
+        "known limitation: with the right half of the mask cut away a turned arch (89 deg, "
+        "11 mm off) fits the half mask and the depth as well as the truth does; nothing in "
+        "the view says the mask is incomplete (measured)"))),
+])
+def test_a_half_occluded_part_is_flagged_or_still_accurate(fmb_scene, cut):
     """Half of the mask gone: the estimate is either flagged or still good, never wrong and
     unflagged."""
     task, obs, truth = fmb_scene
@@ -98,12 +103,54 @@ def test_a_half_occluded_part_is_flagged_or_still_accurate(fmb_scene):
     masks = dict(obs.masks)
     m = masks["arch"].copy()
     cols = np.nonzero(m.any(axis=0))[0]
-    m[:, : (cols.min() + cols.max()) // 2] = False
+    mid = (cols.min() + cols.max()) // 2
+    if cut == "left":
+        m[:, :mid] = False
+    else:
+        m[:, mid:] = False
     masks["arch"] = m
     e = PoseEstimator({"arch": model}).estimate(
         Observation(obs.rgb, obs.depth, masks, obs.intrinsics, obs.world_from_camera), "arch")
     t, r = pose_error(e.pose, truth["arch"], model)
     assert e.poor or (t < 4e-3 and math.degrees(r) < 5.0)
+
+
+@pytest.fixture(scope="module")
+def lying_beam_scene():
+    """Beam scene 1014 of bench/pose_eval.py: foot_2 lies on its side with neither end face in
+    view, so it and the same foot end for end explain the view equally well (measured)."""
+    from arch_bt.backends.scene import build_scene, spawn_items
+    from arch_bt.spawn import SpawnItem, sample_placements
+
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    items = [SpawnItem(i.name, i.vertices, ("upright", "side")) for i in spawn_items(task)]
+    seed = 1014
+    placements = {p.name: p for p in sample_placements(items, task.workcell.grasp_region,
+                                                       np.random.default_rng(seed))}
+    scene = build_scene(task, seed=seed, placements=placements)
+    try:
+        obs = Sensor(SensorConfig.structured_light(seed)).capture(scene.backend)
+        truth = {n: scene.backend.body_pose(n) for n in task.movable_parts}
+    finally:
+        scene.close()
+    return task, obs, truth, placements
+
+
+@pytest.mark.sim
+def test_an_end_for_end_ambiguity_is_flagged_never_returned_as_good(lying_beam_scene):
+    from perception.estimator import AMBIGUOUS
+
+    task, obs, truth, placements = lying_beam_scene
+    assert placements["foot_2"].orientation == "side"
+    models = {n: model_from_geometry(task.geometry(n)) for n in task.movable_parts}
+    est = PoseEstimator(models)
+    for n in task.movable_parts:
+        e = est.estimate(obs, n)
+        t, r = pose_error(e.pose, truth[n], models[n])
+        assert e.poor or (t < 4e-3 and math.degrees(r) < 5.0), (n, t, math.degrees(r))
+        if n == "foot_2":
+            assert AMBIGUOUS in e.reasons
+            assert e.rival_chamfer_gap_m < est.config.chamfer_margin_m
 
 
 @pytest.mark.sim

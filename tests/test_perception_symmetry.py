@@ -10,7 +10,9 @@ import pytest
 from arch_bt.cad.registry import build_part
 from arch_bt.geometry import Pose
 from perception.models import model_from_geometry
-from perception.symmetry import add_s, canonicalize, nearest_equivalent, pose_error
+from perception.symmetry import (add_s, alternative_maps, canonicalize, is_symmetry,
+                                 measure_point_symmetry, nearest_equivalent, pose_error,
+                                 with_true_symmetry)
 
 
 def peg(shape):
@@ -66,3 +68,51 @@ def test_continuous_symmetry_closed_form_matches_a_search():
     search = min(math.degrees(Pose.from_xyz_rpy((0, 0, 0), (0.4, 0.1, 2.0 + a)).distance_to(Pose())[1])
                  for a in np.radians(np.arange(0, 360, 0.25)))
     assert math.degrees(best.distance_to(Pose(best.position))[1]) <= search + 1e-3
+
+
+def _turn(model, R):
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = model.centre - R @ model.centre
+    return T
+
+
+HALF_TURN_Y = np.diag([-1.0, 1.0, -1.0])
+
+
+@pytest.mark.parametrize("shape", ["star", "arch"])
+def test_the_half_turn_about_y_the_cad_does_not_declare_is_measured_from_the_points(shape):
+    geom = build_part("fmb_peg", {"shape": shape}, None)
+    assert not geom.flip_symmetric  # the CAD metadata is incomplete
+    m = model_from_geometry(geom, detect_symmetry=False)
+    assert m.flip_axis is None
+    assert is_symmetry(m, _turn(m, HALF_TURN_Y))
+    assert not is_symmetry(m, _turn(m, np.diag([1.0, -1.0, -1.0])))  # about x: not
+    order, flip = measure_point_symmetry(m)
+    assert order == {"star": 5, "arch": 1}[shape] and flip is not None
+    fixed = with_true_symmetry(m)
+    truth = Pose.from_xyz_rpy((0.5, -0.2, 0.02), (math.pi / 2, 0.1, 0.7))
+    est = truth @ Pose.from_matrix(_turn(m, HALF_TURN_Y))
+    t, r = pose_error(est, truth, fixed)
+    assert t < 1e-9 and r < 1e-6  # the same surface: no error
+    assert math.degrees(pose_error(est, truth, m)[1]) == pytest.approx(180, abs=1e-6)
+
+
+def test_point_measured_symmetry_agrees_with_the_mesh_for_every_fmb_peg():
+    for shape in ("hexagon", "star", "squarecircle", "3prong", "circle", "oval", "arch",
+                  "doublesquare", "rectangle"):
+        m = peg(shape)
+        order, flip = measure_point_symmetry(m)
+        assert order == m.z_symmetry_order, shape
+        assert (flip is None) == (m.flip_axis is None), shape
+
+
+def test_look_alikes_are_the_flips_the_shape_lacks():
+    foot = model_from_geometry(build_part("beam_foot", {}, None))
+    alts = alternative_maps(foot)
+    # end for end (a half turn about a horizontal axis) and a turn by half the 4-fold step
+    angles = sorted(round(math.degrees(Pose.from_matrix(A).distance_to(Pose())[1])) for A in alts)
+    assert angles == [45, 180]
+    assert all(not is_symmetry(foot, _turn(foot, A[:3, :3])) for A in alts)
+    assert alternative_maps(peg("circle")) == []  # every half turn of a cylinder is a symmetry
+    assert len(alternative_maps(peg("squarecircle"))) == 3  # x, y and z half turns all differ
