@@ -2,7 +2,8 @@
 part, over random placements (standing and lying), with and without the sensor noise model, and
 for FMB also with the real FMB meshes (/work/shared/fmb_cad) as the models.
 
-    .venv/bin/python bench/pose_eval.py --scenes 50 --tasks fmb beam stool --out results/pose_eval.json
+    nice -n 5 .venv/bin/python bench/pose_eval.py --scenes 50 --tasks fmb beam stool \
+        --out results/pose_eval.json          # also writes results/pose_eval.md
 
 Every part may spawn upright or on its side here (the task files let Beam/Stool parts spawn only
 upright; lying parts are the harder case for perception, so the bench samples both). Each scene
@@ -63,13 +64,24 @@ def summarize(rows):
 
     if not rows:
         return {}
+    good = [r for r in rows if not r["poor"]]
+
+    def wrong(rs):  # outside the accuracy target's p95 bounds (4 mm / 5 deg)
+        return sum(1 for r in rs if not (r["t_mm"] <= 4.0 and r["r_deg"] <= 5.0))
+
+    reasons: dict = {}
+    for r in rows:
+        for x in r["reasons"]:
+            reasons[x] = reasons.get(x, 0) + 1
     return {"n": len(rows), "poor_rate": float(np.mean([r["poor"] for r in rows])),
+            "reasons": reasons, "wrong": wrong(rows), "wrong_not_flagged": wrong(good),
             "t_mm": stats([r["t_mm"] for r in rows]), "r_deg": stats([r["r_deg"] for r in rows]),
             "add_s_mm": stats([r["add_s_mm"] for r in rows]),
             "seconds": stats([r["seconds"] for r in rows]),
-            "not_flagged": {"n": sum(not r["poor"] for r in rows),
-                            "t_mm": stats([r["t_mm"] for r in rows if not r["poor"]]),
-                            "r_deg": stats([r["r_deg"] for r in rows if not r["poor"]])}}
+            "not_flagged": {"n": len(good),
+                            "t_mm": stats([r["t_mm"] for r in good]),
+                            "r_deg": stats([r["r_deg"] for r in good]),
+                            "add_s_mm": stats([r["add_s_mm"] for r in good])}}
 
 
 def main(argv=None) -> int:
@@ -120,11 +132,17 @@ def main(argv=None) -> int:
                                  "t_mm": t * 1e3, "r_deg": math.degrees(r), "add_s_mm": a * 1e3,
                                  "seconds": e.seconds, "poor": e.poor, "reasons": list(e.reasons),
                                  "fitness": e.fitness, "residual_mm": e.residual_m * 1e3,
-                                 "violation": e.violation})
+                                 "violation": e.violation,
+                                 "rival_score_gap": _finite(e.rival_score_gap),
+                                 "rival_chamfer_gap_mm": _finite(e.rival_chamfer_gap_m * 1e3)})
             write(args.out, meta, rows)
             log.warning("%s scene %d/%d done", tname, k + 1, args.scenes)
     write(args.out, meta, rows)
     return 0
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
 
 
 def write(path: Path, meta: dict, rows: list[dict]) -> None:
@@ -142,6 +160,33 @@ def write(path: Path, meta: dict, rows: list[dict]) -> None:
                                "by_kind": {k: summarize(v) for k, v in sorted(parts.items())}}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"meta": meta, "summary": summary, "rows": rows}, indent=1))
+    path.with_suffix(".md").write_text(markdown(meta, summary))
+
+
+def markdown(meta: dict, summary: dict) -> str:
+    """Per part kind: errors of all estimates and of the unflagged ones, flagged %, time."""
+    def f(s, k, key="median", d=2):
+        v = (s.get(k) or {}).get(key) if s else None
+        return "-" if v is None else f"{v:.{d}f}"
+
+    out = [f"# Pose estimation benchmark\n\n`{meta['command']}`; "
+           f"{meta['scenes_per_task']} scenes per task, every part in every scene (standing or "
+           "lying at random). Errors: translation mm, symmetry-aware rotation deg (median / p95); "
+           "ADD-S mm (median); *wrong* = outside 4 mm / 5 deg; flagged = `poor` (any reason); "
+           "time = seconds per part (median / p95).\n"]
+    hdr = ("| task/condition | part | n | all mm | all deg | ADD-S | flagged % | wrong "
+           "(unflagged) | unflagged mm | unflagged deg | s |")
+    out += [hdr, "|" + "---|" * (hdr.count("|") - 1)]
+    for key, sec in summary.items():
+        for kind, s in [("**all**", sec["all"])] + list(sec["by_kind"].items()):
+            nf = s["not_flagged"]
+            out.append(
+                f"| {key} | {kind} | {s['n']} | {f(s, 't_mm')} / {f(s, 't_mm', 'p95')} | "
+                f"{f(s, 'r_deg')} / {f(s, 'r_deg', 'p95')} | {f(s, 'add_s_mm')} | "
+                f"{100 * s['poor_rate']:.0f} | {s['wrong']} ({s['wrong_not_flagged']}) | "
+                f"{f(nf, 't_mm')} / {f(nf, 't_mm', 'p95')} | {f(nf, 'r_deg')} / "
+                f"{f(nf, 'r_deg', 'p95')} | {f(s, 'seconds')} / {f(s, 'seconds', 'p95')} |")
+    return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":

@@ -3,6 +3,15 @@ refinement -> symmetry canonicalisation, with a confidence and a ``poor`` flag.
 
 A poor estimate is still returned (it may be the best there is), but flagged with reason codes, so
 that a caller can re-observe or refuse to grasp; an estimate is never silently good.
+
+Flow per part: the global stage's best hypotheses are Chamfer-refined and the best by view score
+kept; its look-alikes (:func:`perception.symmetry.alternative_maps`: end for end, upside down,
+half a symmetry step; never a symmetry of the shape) and the global stage's other classes are
+ICP-polished, and the close ones refined as well. A rival within ``ambiguity_margin`` of the
+winner's view score is decided by the one-way Chamfer distance; when that is within
+``chamfer_margin_m`` too, the view cannot tell them apart and the estimate is flagged
+``ambiguous`` (measured: a foot lying on its side with neither end face in view fits itself end
+for end to within 0.05 mm RMS; such estimates used to come back 180 deg wrong and unflagged).
 """
 
 from __future__ import annotations

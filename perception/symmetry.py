@@ -1,11 +1,24 @@
-"""Symmetry-aware pose errors and canonicalisation.
+"""Symmetry-aware pose errors and canonicalisation, the symmetry group measured from the model's
+points, and the look-alike maps that are not symmetries.
 
 A part with ``z_symmetry_order`` n looks the same after a rotation of 2 pi / n about its symmetry
 axis (part z through the model's centre; 0 = any angle), and a flip-symmetric part also after
-180 deg about a horizontal axis through the centre (part x for ``PartGeometry.flip_symmetric``;
-:func:`perception.models.measure_symmetry` finds the axis of shapes such as the star). Symmetry maps are rigid transforms of the part frame
-``S`` with ``shape(T @ S) == shape(T)``; they include a translation when the part origin is not on
-the axis (the star's origin is its bounding-box centre).
+180 deg about a horizontal axis through the centre (at ``flip_axis`` from part x). Symmetry maps
+are rigid transforms of the part frame ``S`` with ``shape(T @ S) == shape(T)``; they include a
+translation when the part origin is not on the axis (the star's origin is its bounding-box
+centre).
+
+The CAD metadata under-declares (``PartGeometry`` says the star and the arch have no flip
+symmetry, yet both map onto themselves under 180 deg about part y), so the group is read off the
+shape: :func:`measure_point_symmetry` tests candidate maps on the model's own point set
+(:func:`is_symmetry`), and :func:`with_true_symmetry` replaces an incomplete declaration.
+:func:`perception.models.model_from_geometry` already measures it on the mesh; a model built
+without that (an imported mesh, ``detect_symmetry=False``) goes through
+:func:`with_true_symmetry`.
+
+:func:`alternative_maps` lists what a partial view confuses with the truth although the shape is
+not symmetric under it (a foot end for end, a peg upside down): the estimator refines those too
+and flags the estimate when the view cannot tell them apart.
 """
 
 from __future__ import annotations
