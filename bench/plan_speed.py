@@ -78,7 +78,7 @@ def main() -> None:
     for alg in ("rrtconnect", "prm"):
         plan, total, blocked_plan, blocked_total, fails, fallbacks = [], [], [], [], 0, 0
         for a, b in zip(qs[:-1], qs[1:]):
-            r = mo.planner.plan(a, [b], alg, budget_s=1.0)
+            r = mo.planner.plan(a, [b], alg, budget_checks=12_000)
             if not r.ok:
                 fails += 1
                 continue

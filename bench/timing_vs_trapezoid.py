@@ -42,7 +42,7 @@ def main() -> None:
     qs = plan_speed.goals(mo, be, args.paths, np.random.default_rng(1))
     rows = []
     for a, b in zip(qs[:-1], qs[1:]):
-        r = mo.planner.plan(a, [b], "rrtconnect", budget_s=1.0)
+        r = mo.planner.plan(a, [b], "rrtconnect", budget_checks=12_000)
         if not r.ok:
             continue
         t0 = time.perf_counter()

@@ -21,7 +21,6 @@ Execution helpers here are generators that follow the skill contract: they comma
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Generator
 from dataclasses import dataclass, field
 
@@ -47,7 +46,7 @@ FIXTURE = "fixture"  # the scene's name for the workcell's re-orientation fixtur
 class MotionConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     ik_seeds: int = 6  # random restarts after the current and home seeds
-    ik_budget_s: float = 0.035  # wall time for collision-free IK of one pose
+    ik_enough_after: int = 4  # seeds tried before any answer (free or colliding) is enough
     speed_scale: float = 1.0  # fraction of the velocity and acceleration limits used
     tracking_bound: float = 0.08  # rad, see TrackingMonitor
     settle_steps: int = 60  # control steps to settle at the end of a trajectory
@@ -84,7 +83,9 @@ class MotionServices:
         self.tcp_from_held: Pose | None = None
 
     @classmethod
-    def build(cls, task: TaskSpec, config: MotionConfig | None = None) -> "MotionServices":
+    def build(cls, task: TaskSpec, config: MotionConfig | None = None,
+              seed: int = 0) -> "MotionServices":
+        """``seed``: the planner's (an episode's seed makes its plans reproducible)."""
         config = config or MotionConfig()
         robot = RobotModel(task.workcell)
         cw = CollisionWorld(robot, task.workcell.table)
@@ -97,7 +98,7 @@ class MotionServices:
             cw.add_body(name, task.geometry(name).collision, task.goal_pose(name), movable=True)
         services = cls.__new__(cls)
         planner = JointPlanner(robot.lower, robot.upper, services._is_valid, config.planner,
-                               first_invalid=services._first_invalid)
+                               first_invalid=services._first_invalid, seed=seed)
         cls.__init__(services, task, robot, cw, planner, config)
         return services
 
@@ -142,10 +143,10 @@ class MotionServices:
     def ik(self, backend: Backend, pose: Pose, seed: np.ndarray | None = None,
            width: float | None = None, allow: tuple[tuple[str, str], ...] = (),
            max_solutions: int = 3) -> IKAnswer:
-        """Collision-free IK for a TCP pose: seeds = ``seed``, home, then random restarts,
-        within ``config.ik_budget_s``. ``no_ik``: no solution at all; ``collision``: every
-        solution collides."""
-        t0 = time.perf_counter()
+        """Collision-free IK for a TCP pose: seeds = ``seed``, home, then ``config.ik_seeds``
+        random restarts (drawn from the pose, so the answer is reproducible); after
+        ``config.ik_enough_after`` seeds any solution found so far ends the search. ``no_ik``: no
+        solution at all; ``collision``: every solution collides."""
         wc = self.task.workcell
         if not wc.robot.within_reach(pose.p, margin=-0.02):
             return IKAnswer((), "no_ik", f"target {np.round(pose.p, 3).tolist()} is beyond reach")
@@ -155,10 +156,8 @@ class MotionServices:
         seeds += [rng.uniform(self.robot.lower, self.robot.upper) for _ in range(self.config.ik_seeds)]
         found, colliding, last_pairs = [], [], []
         with self.collision.allowing(allow):
-            for s in seeds:
-                if time.perf_counter() - t0 > self.config.ik_budget_s and (found or colliding):
-                    break
-                if time.perf_counter() - t0 > 2 * self.config.ik_budget_s:
+            for k, s in enumerate(seeds):
+                if k >= self.config.ik_enough_after and (found or colliding):
                     break
                 q = backend.solve_ik(pose, seed=s)
                 if q is None or any(np.max(np.abs(q - f)) < 1e-3 for f in found + colliding):
@@ -213,18 +212,19 @@ def missing_services() -> list[Violation]:
 
 # ---------------------------------------------------------------------- execution generators
 def plan_and_execute(ctx, goals: tuple[np.ndarray, ...], algorithm: str | None = None,
-                     budget_s: float | None = None) -> Generator[None, None, SkillResult]:
+                     budget_checks: int | None = None) -> Generator[None, None, SkillResult]:
     """Plan (in slices, yielding between them with the arm held) from the current joints to the
     nearest of ``goals``, time it with TOPP-RA, execute with the tracking monitor."""
     be, mo = ctx.backend, ctx.motion
     q0 = be.joint_positions()
     hold_position(be)
-    job = mo.planner.start(q0, list(goals), algorithm, budget_s)
+    job = mo.planner.start(q0, list(goals), algorithm, budget_checks)
     while job.step() is PlanStatus.RUNNING:
         yield  # the tree keeps ticking while the planner works
     res = job.result
     if not res.ok:
-        return SkillResult.failure(res.reason or "no_plan", res.message, planning_s=res.planning_s)
+        return SkillResult.failure(res.reason or "no_plan", res.message, planning_s=res.planning_s,
+                                   checks=res.checks)
     traj = mo.time_path(res.path, be.control_dt)
     bad = mo.trajectory_is_valid(traj)
     if bad >= 0:

@@ -24,7 +24,7 @@ class Move:
     class Params:
         goal: Pose  # TCP pose, world frame
         planner: str | None = None  # "rrtconnect" | "prm"; None = MotionConfig's
-        time_budget_s: float | None = None
+        check_budget: int | None = None  # validity checks for the planner; None = PlannerConfig's
 
     Params: ClassVar[type]
 
@@ -47,7 +47,7 @@ class Move:
         violations, goals = self._check(ctx, params)
         if violations:
             return SkillResult.from_violations(violations)
-        result = yield from plan_and_execute(ctx, goals, params.planner, params.time_budget_s)
+        result = yield from plan_and_execute(ctx, goals, params.planner, params.check_budget)
         if not result.ok:
             return result
         post = self.postconditions(ctx, params)

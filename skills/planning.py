@@ -8,12 +8,19 @@
   (``PlanResult.fallback``). This is the nearest the OMPL 2.0.1 wheel comes to the paper's
   lazyPRM (LazyPRM is not exposed to Python).
 * **Bounded, sliced solving.** ``solve()`` holds the GIL, so a query never runs in one call: a
-  :class:`PlanningJob` advances by ``slice_s`` of planner time per :meth:`PlanningJob.step` and the
+  :class:`PlanningJob` advances by a slice of planner work per :meth:`PlanningJob.step` and the
   caller (a skill generator, i.e. the behaviour tree's tick) yields between slices. RRTConnect and
   PRM keep their trees/roadmap between ``solve()`` calls, so slicing loses no work. Each query has a
-  total time budget; running out is ``no_plan``.
-* After a solution: shortcut simplification under a time budget (:func:`shortcut`, batched
-  checks; OMPL's simplifier ignores its time budget on the first pass),
+  total budget; running out is ``no_plan``.
+* **Budgets count work, not wall time.** A slice and a query are bounded by the number of
+  state-validity checks (``slice_checks``, ``check_budget``; ~80 us each here, so the default
+  12,000 is about a second), and each RRTConnect query re-seeds OMPL's random seed generator from
+  the planner's ``seed`` and its query count. The same scene and seed therefore give the same path
+  on a loaded machine and on an idle one, in one process or in many: a wall-clock budget made suite
+  results depend on the number of workers. (PRM is the exception: OMPL grows its roadmap for a
+  time and checks for solutions in a second thread, so PRM answers are not reproducible.)
+* After a solution: shortcut simplification bounded by a number of segment tests
+  (:func:`shortcut`, batched checks; OMPL's simplifier ignores its time budget on the first pass),
   then densification to at most ``densify_step`` rad per joint between waypoints (the TOPP-RA
   spline through sparse waypoints would otherwise leave the checked polyline), then a dense
   re-check at ``check_step`` rad.
@@ -43,6 +50,7 @@ log = logging.getLogger(__name__)
 ou.setLogLevel(ou.LOG_ERROR)
 
 ALGORITHMS = ("rrtconnect", "prm")
+NOMINAL_CHECK_S = 80e-6  # measured cost of one validity check (FK + FCL), for timed PRM slices
 
 
 class PlanningError(ArchError):
@@ -58,10 +66,10 @@ class PlanStatus(enum.Enum):
 @dataclass(frozen=True)
 class PlannerConfig:
     algorithm: str = "rrtconnect"
-    time_budget_s: float = 1.0  # planner time per query (slices summed), simplification excluded
-    slice_s: float = 0.004  # planner time per PlanningJob.step (one control tick)
+    check_budget: int = 12_000  # validity checks per query (slices summed), simplification excluded
+    slice_checks: int = 50  # validity checks per PlanningJob.step (one control tick, ~4 ms)
     edge_resolution: float = 0.02  # rad: OMPL's motion-validity step along edges
-    simplify_budget_s: float = 0.01
+    simplify_segments: int = 40  # straight-segment tests of the shortcut pass
     densify_step: float = 0.05  # rad: max joint change between output waypoints (spline deviation ~0.005 rad)
     check_step: float = 0.01  # rad: dense re-check of the final path (and of a straight line)
     prm_roadmap_s: float = 0.5  # roadmap growth on the first PRM query (not counted per query)
@@ -70,7 +78,8 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
             raise PlanningError(f"unknown planner {self.algorithm!r}; expected one of {ALGORITHMS}")
-        for name in ("time_budget_s", "slice_s", "edge_resolution", "densify_step", "check_step"):
+        for name in ("check_budget", "slice_checks", "simplify_segments", "edge_resolution",
+                     "densify_step", "check_step", "prm_roadmap_s"):
             if not getattr(self, name) > 0:
                 raise PlanningError(f"PlannerConfig.{name} must be positive")
 
@@ -82,10 +91,11 @@ class PlanResult:
     reason: str  # "" when solved; "no_plan" | "collision" (start or goal invalid)
     message: str
     algorithm: str
-    planning_s: float  # wall time inside solve() (all slices)
+    planning_s: float  # wall time inside solve() (all slices): measured, never a budget
     simplify_s: float  # wall time of simplification + densification + re-check
     slices: int
     fallback: bool = False  # PRM answer failed the re-check and RRTConnect finished the query
+    checks: int = 0  # validity checks spent by the planner (the budgeted quantity)
     waypoints: np.ndarray | None = None  # (M, dof) simplified corners of the path, before densifying
 
     @property
@@ -108,16 +118,19 @@ def densify(path: np.ndarray, step: float) -> np.ndarray:
     return np.array(out)
 
 
-def shortcut(W: np.ndarray, segment_free, step: float, budget_s: float,
+def shortcut(W: np.ndarray, segment_free, step: float, max_segments: int,
              rng: np.random.Generator) -> np.ndarray:
-    """Time-bounded path shortening: greedy vertex reduction (from each kept vertex, jump to the
+    """Bounded path shortening: greedy vertex reduction (from each kept vertex, jump to the
     farthest one reachable in a straight line), then random shortcuts between points on the
-    path until ``budget_s`` is spent. ``segment_free(Q)`` checks a batch of states. OMPL's own
-    ``PathSimplifier.simplify(path, t)`` finishes a full first pass whatever ``t`` is (0.4 s
-    measured here with a Python checker), hence this."""
-    t0 = time.perf_counter()
+    path, ``max_segments`` straight-segment tests in all. ``segment_free(Q)`` checks a batch of
+    states. OMPL's own ``PathSimplifier.simplify(path, t)`` finishes a full first pass whatever
+    ``t`` is (0.4 s measured here with a Python checker), hence this. A count, not a time, bounds
+    it, so the result does not depend on the machine's load."""
+    tests = 0
 
     def free(a: np.ndarray, b: np.ndarray) -> bool:
+        nonlocal tests
+        tests += 1
         return segment_free(densify(np.array([a, b]), step))
 
     out = [W[0]]
@@ -126,13 +139,14 @@ def shortcut(W: np.ndarray, segment_free, step: float, budget_s: float,
         j = len(W) - 1
         while j > i + 1 and not free(W[i], W[j]):
             j -= 1
-            if time.perf_counter() - t0 > budget_s:
+            if tests >= max_segments:
                 j = i + 1
         out.append(W[j])
         i = j
     W = np.array(out)
-    while len(W) > 2 and time.perf_counter() - t0 < budget_s:
+    while len(W) > 2 and tests < max_segments:
         i, j = sorted(rng.choice(len(W), 2, replace=False))
+        tests += 1  # a draw that cannot shorten still counts: the loop always ends
         if j - i < 2:
             continue
         if free(W[i], W[j]):
@@ -145,7 +159,7 @@ class JointPlanner:
 
     def __init__(self, lower: Sequence[float], upper: Sequence[float],
                  is_valid: Callable[[np.ndarray], bool], config: PlannerConfig | None = None,
-                 first_invalid: Callable[[np.ndarray], int] | None = None):
+                 first_invalid: Callable[[np.ndarray], int] | None = None, seed: int = 0):
         self.lower = np.asarray(lower, float)
         self.upper = np.asarray(upper, float)
         self.dof = len(self.lower)
@@ -163,7 +177,15 @@ class JointPlanner:
         self._space, self._bounds = space, bounds
         si = ob.SpaceInformation(space)
         dof = self.dof
-        si.setStateValidityChecker(lambda s: bool(is_valid(np.array(s[0:dof]))))
+        self.checks = 0  # validity checks made through OMPL (the budgeted work)
+        self.seed = int(seed)
+        self.queries = 0
+
+        def checker(s) -> bool:
+            self.checks += 1
+            return bool(is_valid(np.array(s[0:dof])))
+
+        si.setStateValidityChecker(checker)
         si.setStateValidityCheckingResolution(self.config.edge_resolution / space.getMaximumExtent())
         si.setup()
         self._si = si
@@ -219,8 +241,12 @@ class JointPlanner:
         return 0 if self._prm is None else int(self._prm.milestoneCount())
 
     # ------------------------------------------------------------------ queries
+    def reseed(self, seed: int) -> None:
+        """Restart the query count from ``seed`` (a new episode in the same scene)."""
+        self.seed, self.queries = int(seed), 0
+
     def start(self, q_start: np.ndarray, goals: Sequence[np.ndarray], algorithm: str | None = None,
-              budget_s: float | None = None) -> "PlanningJob":
+              budget_checks: int | None = None) -> "PlanningJob":
         algorithm = algorithm or self.config.algorithm
         if algorithm not in ALGORITHMS:
             raise PlanningError(f"unknown planner {algorithm!r}; expected one of {ALGORITHMS}")
@@ -231,13 +257,17 @@ class JointPlanner:
                 raise PlanningError(f"configurations must have shape ({self.dof},), got {q.shape}")
         if not goals:
             raise PlanningError("at least one goal configuration is needed")
+        if budget_checks is not None and budget_checks < 1:
+            raise PlanningError(f"budget_checks must be >= 1, got {budget_checks}")
+        self.queries += 1
         return PlanningJob(self, q_start, goals, algorithm,
-                           self.config.time_budget_s if budget_s is None else budget_s)
+                           self.config.check_budget if budget_checks is None else int(budget_checks),
+                           seed=(self.seed * 1_000_003 + self.queries) % (2**31 - 1) + 1)
 
     def plan(self, q_start: np.ndarray, goals: Sequence[np.ndarray], algorithm: str | None = None,
-             budget_s: float | None = None) -> PlanResult:
+             budget_checks: int | None = None) -> PlanResult:
         """Blocking query (scripts, benchmarks): runs the job's slices back to back."""
-        job = self.start(q_start, goals, algorithm, budget_s)
+        job = self.start(q_start, goals, algorithm, budget_checks)
         while job.step() is PlanStatus.RUNNING:
             pass
         return job.result
@@ -247,12 +277,14 @@ class PlanningJob:
     """One query, advanced slice by slice; read :attr:`result` once ``step()`` is not RUNNING."""
 
     def __init__(self, planner: JointPlanner, q_start: np.ndarray, goals: list[np.ndarray],
-                 algorithm: str, budget_s: float):
+                 algorithm: str, budget_checks: int, seed: int = 1):
         self._p = planner
         self.q_start = q_start
         self.goals = goals
         self.algorithm = algorithm
-        self.budget_s = budget_s
+        self.budget_checks = budget_checks
+        self.seed = seed
+        self.checks = 0  # validity checks spent inside solve()
         self.planning_s = 0.0
         self.slices = 0
         self.fallback = False
@@ -270,15 +302,21 @@ class PlanningJob:
         if waypoints is None and path is not None:
             waypoints = np.array([path[0], path[-1]])
         self.result = PlanResult(status, path, reason, message, self.algorithm, self.planning_s,
-                                 simplify_s, self.slices, self.fallback, waypoints)
+                                 simplify_s, self.slices, self.fallback, self.checks, waypoints)
         return status
 
     def _begin(self, algorithm: str) -> None:
         p = self._p
         self._pdef = p._pdef(self.q_start, self.goals)
+        self._planner_kind = algorithm
         if algorithm == "prm":
             self._planner = p._prm_planner(self._pdef)
         else:
+            # every RNG OMPL creates from here on (the planner's, its sampler's) is seeded
+            # from this query's seed: the same query gives the same path
+            ou.setLogLevel(ou.LOG_NONE)  # "changing the seed now..." is what we mean to do
+            ou.RNG.setSeed(self.seed)
+            ou.setLogLevel(ou.LOG_ERROR)
             pl = og.RRTConnect(p._si)
             if p.config.range > 0:
                 pl.setRange(p.config.range)
@@ -320,13 +358,25 @@ class PlanningJob:
 
     def _solve_slice(self) -> PlanStatus:
         p = self._p
-        remaining = self.budget_s - self.planning_s
+        remaining = self.budget_checks - self.checks
         if remaining <= 0:
             return self._finish(PlanStatus.FAILED, None, "no_plan",
-                                f"no path within {self.budget_s:.3f} s of planning ({self.algorithm})")
+                                f"no path within {self.budget_checks} validity checks "
+                                f"({self.planning_s:.3f} s) of planning ({self.algorithm})")
+        quota = min(p.config.slice_checks, remaining)
+        if self._planner_kind == "prm":
+            # OMPL's PRM evaluates the termination condition in a second thread while solve()
+            # holds the GIL: a Python condition deadlocks, so PRM slices are timed (nominal cost
+            # of a check) and PRM is not reproducible (module docstring)
+            ptc = quota * NOMINAL_CHECK_S
+        else:
+            limit = p.checks + quota
+            ptc = ob.PlannerTerminationCondition(lambda: p.checks >= limit)
+        before = p.checks
         t0 = time.perf_counter()
-        self._planner.solve(min(p.config.slice_s, remaining))
+        self._planner.solve(ptc)
         self.planning_s += time.perf_counter() - t0
+        self.checks += max(1, p.checks - before)  # a slice always spends something
         self.slices += 1
         if not self._pdef.hasExactSolution():
             return PlanStatus.RUNNING
@@ -338,7 +388,7 @@ class PlanningJob:
         path = self._pdef.getSolutionPath()
         W = np.array([s[0:p.dof] for s in path.getStates()])
         W = shortcut(W, lambda Q: p.first_invalid(Q) < 0, p.config.edge_resolution,
-                     p.config.simplify_budget_s, np.random.default_rng(len(W)))
+                     p.config.simplify_segments, np.random.default_rng(self.seed))
         Q = densify(W, p.config.densify_step)
         ok = p.path_is_valid(Q)
         simplify_s = time.perf_counter() - t0

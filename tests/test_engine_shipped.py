@@ -139,7 +139,7 @@ def real_oracle_episode(name: str, seed: int, trace_path=None, horizon: int = 25
     built = eng.build(eng.load(TREES / f"{name}.yaml", task=t), task=t)
     scene = build_scene(t, seed=seed)
     try:
-        services = MotionServices.build(t)
+        services = MotionServices.build(t, seed=seed)
         ctx = EngineContext(scene.backend, GroundTruthWorld(scene.backend), t, motion=services)
         writer = TraceWriter.open(trace_path) if trace_path else None
         try:

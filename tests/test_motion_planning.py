@@ -76,7 +76,7 @@ def test_collision_world_sees_the_board_and_allows_the_base_on_the_table(service
 def test_plans_are_collision_free_when_rechecked_densely(services, algorithm):
     pairs = _blocked_pairs(services, 4, seed=3)
     for a, b in pairs:
-        res = services.planner.plan(a, [b], algorithm, budget_s=5.0)
+        res = services.planner.plan(a, [b], algorithm, budget_checks=60_000)
         assert res.ok, res.message
         assert np.allclose(res.path[0], a) and np.allclose(res.path[-1], b)
         dense = densify(res.path, DENSE)
@@ -86,27 +86,45 @@ def test_plans_are_collision_free_when_rechecked_densely(services, algorithm):
 
 def test_prm_roadmap_is_reused_across_queries(services):
     pairs = _blocked_pairs(services, 2, seed=5)
-    services.planner.plan(*pairs[0][:1], [pairs[0][1]], "prm", budget_s=5.0)
+    services.planner.plan(*pairs[0][:1], [pairs[0][1]], "prm", budget_checks=60_000)
     size = services.planner.roadmap_size
     assert size > 0
-    services.planner.plan(pairs[1][0], [pairs[1][1]], "prm", budget_s=5.0)
+    services.planner.plan(pairs[1][0], [pairs[1][1]], "prm", budget_checks=60_000)
     assert services.planner.roadmap_size >= size
 
 
 def test_planning_runs_in_bounded_slices(services):
     a, b = _blocked_pairs(services, 1, seed=7)[0]
-    job = services.planner.start(a, [b], "rrtconnect", budget_s=5.0)
+    job = services.planner.start(a, [b], "rrtconnect", budget_checks=60_000)
     slices = 0
     while job.step() is PlanStatus.RUNNING:
         slices += 1
     assert job.result.ok
     assert job.result.slices >= 1
-    assert job.result.planning_s < 5.0
+    # the work is counted: a slice ends at the first OMPL iteration past its quota of checks
+    assert job.result.checks >= job.result.slices
+    assert job.result.checks <= services.planner.config.check_budget + 5_000
+
+
+def test_the_same_query_and_seed_give_the_same_path(services):
+    """Budgets count validity checks and OMPL is re-seeded per query, so a plan does not
+    depend on the machine's load or on what ran before it in the process."""
+    a, b = _blocked_pairs(services, 1, seed=7)[0]
+    paths = []
+    for _ in range(2):
+        services.planner.reseed(42)
+        services.planner.plan(a, [b], "rrtconnect")  # a first query, then the one compared
+        paths.append(services.planner.plan(a, [b], "rrtconnect").path)
+    assert paths[0] is not None and np.array_equal(paths[0], paths[1])
+    services.planner.reseed(43)
+    services.planner.plan(a, [b], "rrtconnect")
+    other = services.planner.plan(a, [b], "rrtconnect").path
+    assert other is not None  # another seed still plans (and usually differently)
 
 
 def test_exhausted_budget_is_no_plan(services):
     a, b = _blocked_pairs(services, 1, seed=9)[0]
-    res = services.planner.plan(a, [b], "rrtconnect", budget_s=1e-6)
+    res = services.planner.plan(a, [b], "rrtconnect", budget_checks=1)
     assert res.status is PlanStatus.FAILED and res.reason == "no_plan"
 
 

@@ -6,10 +6,13 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from arch_bt.suite.metrics import Attempt, TrialRecord
 from arch_bt.suite.runner import record_from_json, record_to_json, run_suite, trial_path
 from arch_bt.suite.spec import PolicySpec, Randomization, SuiteSpec
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def suite(trials: int = 6) -> SuiteSpec:
@@ -75,3 +78,47 @@ def test_ray_gives_the_same_records_as_the_process_pool(tmp_path):
         ray.shutdown()
     pool = run_suite(suite(), tmp_path / "pool", fake_trial, workers=2, progress=False)
     assert strip(via_ray) == strip(pool)
+
+
+WALL_CLOCK_KEYS = {"wall_s", "planning_s", "simplify_s", "started"}  # measured, never decided on
+
+
+def _without_wall_clock(x):
+    if isinstance(x, dict):
+        return {k: _without_wall_clock(v) for k, v in x.items() if k not in WALL_CLOCK_KEYS}
+    if isinstance(x, list):
+        return [_without_wall_clock(v) for v in x]
+    return x
+
+
+def _trace_events(path: str) -> list[dict]:
+    """A trace without its header and its wall-clock measurements (what must be reproducible)."""
+    events = [json.loads(line) for line in Path(path).read_text().splitlines()]
+    return [_without_wall_clock(e) for e in events if e.get("type") != "header"]
+
+
+@pytest.mark.sim
+def test_real_trials_are_reproducible_whatever_the_number_of_workers(tmp_path):
+    """Two real Beam trials (one part each: a leg, then its foot is not spawned) run one after
+    the other in this process and in two worker processes: the records and the traces are the
+    same. Planning budgets count work and OMPL is re-seeded per query, so neither the machine's
+    load nor what ran earlier in the process changes an episode."""
+    from arch_bt.suite.episode import run_trial
+    from arch_bt.suite.spec import load_suite
+
+    src = tmp_path / "beam_two.yaml"
+    src.write_text(
+        "schema: arch-bt/suite/1\nname: beam_two\n"
+        f"task: {REPO / 'tasks/beam.yaml'}\ntree: {REPO / 'tasks/trees/beam.yaml'}\n"
+        "policy: oracle\ntrials: 2\nseed: 11\nhorizon: 6000\nparts: [leg_1]\ninsert: scripted\n")
+    s = load_suite(src)
+    serial = run_suite(s, tmp_path / "one", run_trial, workers=1, progress=False)
+    pool = run_suite(s, tmp_path / "two", run_trial, workers=2, progress=False)
+    assert all(r.error is None for r in serial + pool)
+    assert all(len(r.attempts) >= 2 for r in serial)  # at least a GRASP and an INSERT ran
+    assert [r.sim_s for r in serial] == [r.sim_s for r in pool]
+    for a, b in zip(serial, pool):
+        d1, d2 = (_without_wall_clock(record_to_json(r)) for r in (a, b))
+        d1.pop("trace"), d2.pop("trace")
+        assert d1 == d2
+        assert _trace_events(a.trace) == _trace_events(b.trace)

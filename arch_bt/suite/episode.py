@@ -132,7 +132,7 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
         tree = engine.build(engine.load(suite.tree, task=task), task=task)
         clock = Clock(float(be.control_dt))
         events = ListeningEvents(EventBus(clock), [backend, world])
-        ctx = EngineContext(backend, world, task, motion=MotionServices.build(task),
+        ctx = EngineContext(backend, world, task, motion=MotionServices.build(task, seed=seed),
                             clock=clock, events=events)  # type: ignore[arg-type]
         policy = make_policy(suite.policy.name, ctx, seed=seed, **suite.policy.options)
         writer = TraceWriter.open(trace_path)
