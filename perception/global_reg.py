@@ -117,8 +117,14 @@ def icp_polish(src, index: ModelIndex, T_wm: np.ndarray, cfg: GlobalConfig) -> t
     est = (_reg.TransformationEstimationPointToPlane() if cfg.point_to_plane
            else _reg.TransformationEstimationPointToPoint())
     r = _reg.registration_icp(src, tgt, cfg.icp_distance_m, np.linalg.inv(T_wm), est, crit)
+    T = np.linalg.inv(r.transformation)
+    # a degenerate point-to-plane system (few correspondences on one plane) can throw the pose
+    # arbitrarily far (measured with the FMB meshes: 100 km); ICP moves a pose by a few
+    # correspondence distances at most, so anything farther keeps the start
+    if not np.all(np.isfinite(T)) or np.linalg.norm(T[:3, 3] - T_wm[:3, 3]) > 5 * cfg.icp_distance_m:
+        return -1.0, T_wm
     # ICP's own fitness and inlier RMSE rank cheaply; only the best go to the verifier
-    return r.fitness - r.inlier_rmse / cfg.icp_distance_m, np.linalg.inv(r.transformation)
+    return r.fitness - r.inlier_rmse / cfg.icp_distance_m, T
 
 
 def global_estimate(points_w: np.ndarray, index: ModelIndex, view: ViewContext,
