@@ -125,6 +125,8 @@ class PhysicsConfig:
     solver_iterations: int
     collision_margin: float
     gravity: float
+    #: resting parts are static until a mover comes near (arch_bt/backends/resting.py)
+    freeze_resting_parts: bool = True
 
     @property
     def control_dt(self) -> float:
@@ -273,13 +275,15 @@ def load_workcell(path: str | Path, issues: Issues | None = None) -> WorkcellCon
     physics = None
     if ph is not None:
         ph.check_keys(required=["control_hz", "substeps", "solver_iterations", "collision_margin",
-                                "gravity"])
+                                "gravity"], optional=["freeze_resting_parts"])
         vals = dict(control_hz=ph.number("control_hz", lo=1.0, hi=10000.0),
                     substeps=ph.number("substeps", lo=1, hi=100, integer=True),
                     solver_iterations=ph.number("solver_iterations", lo=1, hi=1000, integer=True),
                     collision_margin=ph.number("collision_margin", lo=0.0, hi=0.01),
                     gravity=ph.number("gravity", lo=-100.0, hi=0.0))
-        physics = PhysicsConfig(**vals) if all(v is not None for v in vals.values()) else None
+        freeze = ph.boolean("freeze_resting_parts", default=True)
+        physics = (PhysicsConfig(**vals, freeze_resting_parts=bool(freeze))
+                   if all(v is not None for v in vals.values()) else None)
 
     parts = (robot, gripper, ft, table, region, receptacle, fixture, camera, physics)
     if own:

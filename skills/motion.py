@@ -34,7 +34,7 @@ from arch_bt.tasks import TaskSpec
 from skills.cartesian import ForceGuard, MoveOutcome, MoveResult, hold_position, linear
 from skills.collision import CollisionWorld
 from skills.kinematics import RobotModel
-from skills.planning import JointPlanner, PlannerConfig, PlanStatus
+from skills.planning import JointPlanner, PlannerConfig, PlanStatus, densify
 from skills.timing import TrackingMonitor, Trajectory, time_optimal
 
 log = logging.getLogger(__name__)
@@ -211,30 +211,51 @@ def missing_services() -> list[Violation]:
 
 
 # ---------------------------------------------------------------------- execution generators
+PLAN_ATTEMPTS = 2  # queries per motion: a second, differently seeded one if the first fails
+
+
 def plan_and_execute(ctx, goals: tuple[np.ndarray, ...], algorithm: str | None = None,
                      budget_checks: int | None = None) -> Generator[None, None, SkillResult]:
     """Plan (in slices, yielding between them with the arm held) from the current joints to the
-    nearest of ``goals``, time it with TOPP-RA, execute with the tracking monitor."""
+    nearest of ``goals``, time it with TOPP-RA, execute with the tracking monitor.
+
+    The timed spline can leave the checked polyline by a few milliradians, which matters next to
+    standing parts: a trajectory whose samples collide is re-timed through the path densified to
+    the re-check step (the spline then hugs the polyline), and if it still collides, or no path
+    was found, a second query (the planner's next seed) is made before failing."""
     be, mo = ctx.backend, ctx.motion
     q0 = be.joint_positions()
     hold_position(be)
-    job = mo.planner.start(q0, list(goals), algorithm, budget_checks)
-    while job.step() is PlanStatus.RUNNING:
-        yield  # the tree keeps ticking while the planner works
-    res = job.result
-    if not res.ok:
-        return SkillResult.failure(res.reason or "no_plan", res.message, planning_s=res.planning_s,
-                                   checks=res.checks)
-    traj = mo.time_path(res.path, be.control_dt)
-    bad = mo.trajectory_is_valid(traj)
-    if bad >= 0:
-        return SkillResult.failure("no_plan", f"timed trajectory collides at sample {bad}")
-    out = yield from follow(be, traj, mo.config)
-    if not out.ok:
-        return out
-    return SkillResult.success(res.message, planning_s=res.planning_s, simplify_s=res.simplify_s,
-                               duration_s=traj.duration, algorithm=res.algorithm,
-                               fallback=res.fallback, tracking_worst=out.details["tracking_worst"])
+    failure = None
+    for attempt in range(PLAN_ATTEMPTS):
+        job = mo.planner.start(q0, list(goals), algorithm, budget_checks)
+        while job.step() is PlanStatus.RUNNING:
+            yield  # the tree keeps ticking while the planner works
+        res = job.result
+        if not res.ok:
+            failure = SkillResult.failure(res.reason or "no_plan", res.message,
+                                          planning_s=res.planning_s, checks=res.checks,
+                                          queries=attempt + 1)
+            if res.reason == "collision":  # the start or every goal collides: no query helps
+                return failure
+            continue
+        traj = mo.time_path(res.path, be.control_dt)
+        bad = mo.trajectory_is_valid(traj)
+        if bad >= 0:
+            traj = mo.time_path(densify(res.path, mo.planner.config.check_step), be.control_dt)
+            bad = mo.trajectory_is_valid(traj)
+        if bad >= 0:
+            failure = SkillResult.failure("no_plan", f"timed trajectory collides at sample {bad} "
+                                          f"(also re-timed densely)", queries=attempt + 1)
+            continue
+        out = yield from follow(be, traj, mo.config)
+        if not out.ok:
+            return out
+        return SkillResult.success(res.message, planning_s=res.planning_s, simplify_s=res.simplify_s,
+                                   duration_s=traj.duration, algorithm=res.algorithm,
+                                   fallback=res.fallback, tracking_worst=out.details["tracking_worst"],
+                                   queries=attempt + 1)
+    return failure
 
 
 def follow(backend: Backend, traj: Trajectory, config: MotionConfig) -> Generator[None, None, SkillResult]:

@@ -29,6 +29,7 @@ import pybullet as p
 import pybullet_data
 
 from arch_bt.backend import CameraImage, Contact
+from arch_bt.backends.resting import RestingParts
 from arch_bt.errors import BackendError
 from arch_bt.geometry import Pose
 from arch_bt.workcell import WorkcellConfig
@@ -83,6 +84,7 @@ class PyBulletBackend:
         )
         self._build_table()
         self._build_robot()
+        self._resting = RestingParts(self._cid, self.robot_uid) if ph.freeze_resting_parts else None
         self._wrench_filtered = np.zeros(6)
         self._wrench_bias = np.zeros(6)
         self.reset_robot()
@@ -191,6 +193,8 @@ class PyBulletBackend:
             kw["sleepThreshold"] = SLEEP_THRESHOLD
         p.changeDynamics(uid, -1, physicsClientId=cid, **kw)
         self._register(name, uid, inertial, fixed)
+        if not fixed and self._resting is not None:
+            self._resting.add(uid)
         self.reset_body_pose(name, pose)  # get/reset work on the inertial frame: be exact
         return uid
 
@@ -228,7 +232,10 @@ class PyBulletBackend:
 
     def step(self, n: int = 1) -> None:
         sub = self.workcell.physics.substeps
+        rest = self._resting
         for _ in range(n):
+            if rest is not None:
+                rest.before_step()
             self._apply_commands()
             acc = np.zeros(6)
             for _ in range(sub):
@@ -238,6 +245,16 @@ class PyBulletBackend:
             a = self.workcell.ft_sensor.filter_alpha
             self._wrench_filtered = (1 - a) * self._wrench_filtered + a * (acc / sub)
             self._steps += 1
+            if rest is not None:
+                rest.after_step()
+
+    def _wake(self, uid: int) -> None:
+        if self._resting is not None:
+            self._resting.wake(uid)
+
+    def is_resting(self, name: str) -> bool:
+        """True while ``name`` is frozen at rest (see :mod:`arch_bt.backends.resting`)."""
+        return self._resting is not None and self._resting.is_frozen(self._body(name).uid)
 
     def apply_force(self, name: str, force: np.ndarray, duration_s: float) -> None:
         """Push a body: ``force`` (N, world frame) at its centre of mass for ``duration_s``.
@@ -246,6 +263,7 @@ class PyBulletBackend:
         if force.shape != (3,):
             raise BackendError(f"force must have shape (3,), got {force.shape}")
         n = max(1, int(round(duration_s / self.workcell.physics.physics_dt)))
+        self._wake(self._body(name).uid)
         self._forces.append([self._body(name).uid, force.tolist(), n])
 
     def _apply_external_forces(self) -> None:
@@ -448,6 +466,7 @@ class PyBulletBackend:
     def reset_body_pose(self, name: str, pose: Pose) -> None:
         """Place a body instantaneously (scene set-up only, never during an evaluation)."""
         b = self._body(name)
+        self._wake(b.uid)
         com = pose @ b.inertial
         p.resetBasePositionAndOrientation(b.uid, list(com.position), list(com.orientation),
                                           physicsClientId=self._cid)
@@ -500,7 +519,10 @@ class PyBulletBackend:
 
     def restore_state(self, state_id: int) -> None:
         """Restores positions, velocities and contacts. Motor targets are the backend's own
-        commands: they are reset to the restored joint positions so nothing lunges."""
+        commands: they are reset to the restored joint positions so nothing lunges. Frozen
+        resting parts are made dynamic first (a saved state knows nothing of freezing)."""
+        if self._resting is not None:
+            self._resting.wake_all()
         p.restoreState(stateId=state_id, physicsClientId=self._cid)
         self._q_cmd = self.joint_positions()
         w = self.gripper_width()

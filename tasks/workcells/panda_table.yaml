@@ -59,3 +59,4 @@ physics:
   solver_iterations: 50
   collision_margin: 0.0001          # PyBullet's default margin wrongly blocks tight pegs
   gravity: -9.81
+  freeze_resting_parts: true        # resting parts static until a mover is near (backends/resting.py)

@@ -1,0 +1,136 @@
+"""Resting parts are made static until something moving comes near them (PyBullet only).
+
+Why: Bullet's sleeping does not help PyBullet's multibody parts. Measured on the Stool scene (2
+cores, arm idle, every part at rest with zero velocity): 4.0x real time with sleeping enabled,
+3.9x with the parts forced asleep, 12.3x once the four 19-piece feet have mass 0. The narrow phase
+between a resting compound part and the table runs every physics step whether the part sleeps or
+not.
+
+What: a part that has been still (below ``lin_speed`` and ``ang_speed``) for ``still_steps``
+control steps, and touches nothing that moves, is *frozen*: its mass is set to 0, so Bullet treats
+it as static. Before every control step, a frozen part whose bounding box, grown by ``margin``,
+overlaps the robot or a part that is not frozen is *woken*: its mass and inertia come back and it
+is dynamic again, before the moving body can reach it (the hand moves at most ~1 cm per control
+step; the margin is 3 cm). Forces applied to a part, set-up placements and state restores wake it
+first.
+
+This is what sleeping means physically (a body at rest stays at rest until touched), done at a
+granularity PyBullet's multibody pipeline honours. Nothing is moved: a frozen part keeps its pose
+exactly, and contact forces only ever act between dynamic bodies and what they touch.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RestConfig:
+    lin_speed: float = 0.002  # m/s: slower than this counts as still
+    ang_speed: float = 0.02  # rad/s
+    still_steps: int = 25  # control steps (0.2 s at 125 Hz) still before freezing
+    margin: float = 0.03  # m added around a frozen part's box when looking for movers
+
+    def __post_init__(self) -> None:
+        if not (self.lin_speed > 0 and self.ang_speed > 0 and self.still_steps >= 1
+                and self.margin > 0):
+            raise ValueError(f"RestConfig: every field must be positive, got {self}")
+
+
+class RestingParts:
+    """Freezes resting dynamic parts and wakes them when a mover comes near."""
+
+    def __init__(self, client_id: int, robot_uid: int, config: RestConfig | None = None):
+        self.cid = client_id
+        self.robot_uid = robot_uid
+        self.config = config or RestConfig()
+        self._parts: list[int] = []
+        self._still: dict[int, int] = {}
+        self._frozen: dict[int, tuple[float, tuple[float, float, float]]] = {}  # uid -> mass, inertia
+        self.freezes = 0
+        self.wakes = 0
+
+    def add(self, uid: int) -> None:
+        """A dynamic part to manage."""
+        self._parts.append(uid)
+        self._still[uid] = 0
+
+    def is_frozen(self, uid: int) -> bool:
+        return uid in self._frozen
+
+    @property
+    def frozen(self) -> tuple[int, ...]:
+        return tuple(self._frozen)
+
+    # ------------------------------------------------------------------ per control step
+    def before_step(self) -> None:
+        """Wake every frozen part a mover is near (call before the physics substeps)."""
+        if not self._frozen:
+            return
+        m = self.config.margin
+        movers = {self.robot_uid} | {u for u in self._parts if u not in self._frozen}
+        for uid in list(self._frozen):
+            lo, hi = p.getAABB(uid, -1, physicsClientId=self.cid)
+            near = p.getOverlappingObjects(np.subtract(lo, m).tolist(), np.add(hi, m).tolist(),
+                                           physicsClientId=self.cid) or ()
+            if any(other in movers for other, _ in near if other != uid):
+                self.wake(uid)
+                movers.add(uid)  # a woken part may in turn reach its neighbours next step
+
+    def after_step(self) -> None:
+        """Count still steps; freeze parts that have rested long enough, away from movers."""
+        c = self.config
+        for uid in self._parts:
+            if uid in self._frozen:
+                continue
+            lin, ang = p.getBaseVelocity(uid, physicsClientId=self.cid)
+            if np.linalg.norm(lin) < c.lin_speed and np.linalg.norm(ang) < c.ang_speed:
+                self._still[uid] += 1
+            else:
+                self._still[uid] = 0
+            if self._still[uid] >= c.still_steps and not self._touches_mover(uid):
+                self._freeze(uid)
+
+    def _touches_mover(self, uid: int) -> bool:
+        for c in p.getContactPoints(bodyA=uid, physicsClientId=self.cid):
+            other = c[2]
+            if other == self.robot_uid or (other in self._still and other not in self._frozen):
+                return True
+        return False
+
+    # ------------------------------------------------------------------ transitions
+    def _freeze(self, uid: int) -> None:
+        info = p.getDynamicsInfo(uid, -1, physicsClientId=self.cid)
+        self._frozen[uid] = (float(info[0]), tuple(float(v) for v in info[2]))
+        p.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+        p.changeDynamics(uid, -1, mass=0.0, physicsClientId=self.cid)
+        self.freezes += 1
+
+    def wake(self, uid: int) -> None:
+        """Make a frozen part dynamic again (no-op for a part that is not frozen)."""
+        state = self._frozen.pop(uid, None)
+        if uid in self._still:
+            self._still[uid] = 0
+        if state is None:
+            return
+        mass, inertia = state
+        p.changeDynamics(uid, -1, mass=mass, localInertiaDiagonal=list(inertia),
+                         physicsClientId=self.cid)
+        p.changeDynamics(uid, -1, activationState=p.ACTIVATION_STATE_WAKE_UP,
+                         physicsClientId=self.cid)
+        self.wakes += 1
+
+    def wake_all(self) -> None:
+        for uid in list(self._frozen):
+            self.wake(uid)
+        for uid in self._still:
+            self._still[uid] = 0
+
+
+__all__ = ["RestConfig", "RestingParts"]
