@@ -11,7 +11,8 @@ control steps, and touches nothing that moves, is *frozen*: its mass is set to 0
 it as static. Before every control step, a frozen part whose bounding box, grown by ``margin``,
 overlaps the robot or a part that is not frozen is *woken*: its mass and inertia come back and it
 is dynamic again, before the moving body can reach it (the hand moves at most ~1 cm per control
-step; the margin is 3 cm). Forces applied to a part, set-up placements and state restores wake it
+step; the margin is 3 cm). A *mover* is the robot, or a part that is moving (faster than the
+thresholds): two awake parts at rest side by side must not keep each other awake. Forces applied to a part, set-up placements and state restores wake it
 first.
 
 This is what sleeping means physically (a body at rest stays at rest until touched), done at a
@@ -53,6 +54,7 @@ class RestingParts:
         self._parts: list[int] = []
         self._still: dict[int, int] = {}
         self._frozen: dict[int, tuple[float, tuple[float, float, float]]] = {}  # uid -> mass, inertia
+        self._moving: set[int] = set()  # awake parts faster than the thresholds at the last step
         self.freezes = 0
         self.wakes = 0
 
@@ -74,18 +76,18 @@ class RestingParts:
         if not self._frozen:
             return
         m = self.config.margin
-        movers = {self.robot_uid} | {u for u in self._parts if u not in self._frozen}
+        movers = {self.robot_uid} | self._moving
         for uid in list(self._frozen):
             lo, hi = p.getAABB(uid, -1, physicsClientId=self.cid)
             near = p.getOverlappingObjects(np.subtract(lo, m).tolist(), np.add(hi, m).tolist(),
                                            physicsClientId=self.cid) or ()
             if any(other in movers for other, _ in near if other != uid):
                 self.wake(uid)
-                movers.add(uid)  # a woken part may in turn reach its neighbours next step
 
     def after_step(self) -> None:
         """Count still steps; freeze parts that have rested long enough, away from movers."""
         c = self.config
+        self._moving = set()
         for uid in self._parts:
             if uid in self._frozen:
                 continue
@@ -94,13 +96,17 @@ class RestingParts:
                 self._still[uid] += 1
             else:
                 self._still[uid] = 0
+                self._moving.add(uid)
+        for uid in self._parts:
+            if uid in self._frozen:
+                continue
             if self._still[uid] >= c.still_steps and not self._touches_mover(uid):
                 self._freeze(uid)
 
     def _touches_mover(self, uid: int) -> bool:
         for c in p.getContactPoints(bodyA=uid, physicsClientId=self.cid):
             other = c[2]
-            if other == self.robot_uid or (other in self._still and other not in self._frozen):
+            if other == self.robot_uid or other in self._moving:
                 return True
         return False
 
