@@ -292,6 +292,10 @@ def _run_suite(args: argparse.Namespace) -> int:
         print("--workers must be at least 1", file=sys.stderr)
         return EXIT_CONFIG
     out = args.out or Path("runs") / suite.name
+    import signal
+
+    # a terminated run stops its worker processes too (finished trials stay: --resume)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     records = run_suite(suite, out, run_trial, workers=args.workers, resume=args.resume,
                         ray_address=args.ray)
     report = build_report(suite, records, suite_parts(suite), machine_info())

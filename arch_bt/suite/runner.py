@@ -120,17 +120,29 @@ def run_suite(suite: SuiteSpec, out: str | Path, trial_fn: TrialFn, workers: int
         else:
             ctx = mp.get_context("spawn")  # no simulator state is ever inherited by a worker
             with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futs = {pool.submit(_guarded, trial_fn, suite, i, out): i for i in todo}
-                for fut in cf.as_completed(futs):
-                    i = futs[fut]
-                    try:
-                        finished(fut.result())
-                    except cf.process.BrokenProcessPool:
-                        finished(_crash_record(suite, i, "the worker process died"))
+                try:
+                    futs = {pool.submit(_guarded, trial_fn, suite, i, out): i for i in todo}
+                    for fut in cf.as_completed(futs):
+                        i = futs[fut]
+                        try:
+                            finished(fut.result())
+                        except cf.process.BrokenProcessPool:
+                            finished(_crash_record(suite, i, "the worker process died"))
+                except BaseException:  # interrupted or terminated: no worker outlives the run
+                    _terminate_workers(pool)
+                    raise
     finally:
         if bar is not None:
             bar.close()
     return [done[i] for i in range(suite.total_trials)]
+
+
+def _terminate_workers(pool: cf.ProcessPoolExecutor) -> None:
+    # The executor has no public way to stop running work; its worker processes are in
+    # ``_processes`` (CPython 3.8-3.13).
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _crash_record(suite: SuiteSpec, i: int, why: str) -> TrialRecord:
