@@ -212,6 +212,8 @@ def missing_services() -> list[Violation]:
 
 # ---------------------------------------------------------------------- execution generators
 PLAN_ATTEMPTS = 2  # queries per motion: a second, differently seeded one if the first fails
+ESCAPE_RISE = 0.04  # m: straight up out of a start configuration in collision
+ESCAPE_SPEED = 0.03  # m/s
 
 
 def plan_and_execute(ctx, goals: tuple[np.ndarray, ...], algorithm: str | None = None,
@@ -226,6 +228,13 @@ def plan_and_execute(ctx, goals: tuple[np.ndarray, ...], algorithm: str | None =
     be, mo = ctx.backend, ctx.motion
     q0 = be.joint_positions()
     hold_position(be)
+    if not mo.planner.is_valid(q0):
+        # The arm starts in (model) contact, e.g. a grasp approach that stopped at the part:
+        # back straight up out of it before planning, as a person would.
+        tcp = be.ee_pose()
+        yield from linear(be, Pose(tuple((tcp.p + [0.0, 0.0, ESCAPE_RISE]).tolist()), tcp.orientation),
+                          speed=ESCAPE_SPEED)
+        q0 = be.joint_positions()
     failure = None
     for attempt in range(PLAN_ATTEMPTS):
         job = mo.planner.start(q0, list(goals), algorithm, budget_checks)

@@ -31,8 +31,8 @@ root:
 """
 
 
-def run(tmp_path, policy_factory, body=FLAT, jams=None):
-    eng, _ = fake_engine(jams)
+def run(tmp_path, policy_factory, body=FLAT, jams=None, misses=None):
+    eng, _ = fake_engine(jams, misses)
     tree = eng.build(eng.load(write_tree(tmp_path, HEAD + textwrap.dedent(body))))
     ctx = fake_context()
     policy = policy_factory(ctx)
@@ -121,6 +121,18 @@ def test_oracle_recovers_from_jams_and_completes_the_task(tmp_path):
     assert choices[:4] == ["GRASP(leg_1)", "INSERT(leg_1)", "INSERT(leg_1)", "GRASP(leg_2)"]
     assert all(d["scores"][d["choice"]] == max(d["scores"].values())
                for d in trace.of_type("decision"))
+
+
+def test_oracle_lets_another_ready_part_go_first_after_two_failed_grasps(tmp_path):
+    res, trace, ctx = run(tmp_path, lambda ctx: make_policy("oracle", ctx),
+                          misses={"leg_1": 2})
+    assert res.ok, res.reason
+    choices = [d["choice"] for d in trace.of_type("decision")]
+    # leg_1 waits while the ready parts go first (foot_2 is ready once leg_2 is in), then it
+    # is grasped again and the task completes
+    assert choices[:5] == ["GRASP(leg_1)", "GRASP(leg_1)", "GRASP(leg_2)", "INSERT(leg_2)",
+                           "GRASP(foot_2)"]
+    assert "GRASP(leg_1)" in choices[5:] and ctx.world.state.done >= {"leg_1", "leg_2"}
 
 
 def test_oracle_puts_down_and_regrasps_after_repeated_insert_failures(tmp_path):

@@ -118,10 +118,14 @@ class PartParams:
 
 
 class FakeGrasp:
-    """Closes on ``part`` after 3 steps (books it as held)."""
+    """Closes on ``part`` after 3 steps (books it as held); fails the first ``misses[part]``
+    times (reason ``no_ik``)."""
 
     name = "GRASP"
     Params = PartParams
+
+    def __init__(self, misses: dict[str, int] | None = None):
+        self.misses = dict(misses or {})
 
     def preconditions(self, ctx, params):
         held = ctx.world.state.held
@@ -135,6 +139,9 @@ class FakeGrasp:
     def execute(self, ctx, params):
         for _ in range(3):
             yield
+        if self.misses.get(params.part, 0) > 0:
+            self.misses[params.part] -= 1
+            return SkillResult.failure("no_ik", f"cannot reach {params.part}")
         ctx.world.state.held = params.part
         ctx.backend.held = params.part
         return SkillResult.success()
@@ -198,10 +205,10 @@ def beam_task():
     return load_task(REPO / "tasks" / "beam.yaml")
 
 
-def fake_engine(jams=None):
+def fake_engine(jams=None, misses=None):
     reg = SkillRegistry()
     count = Count()
-    for s in (count, FakeGrasp(), FakeInsert(jams), Wiggle()):
+    for s in (count, FakeGrasp(misses), FakeInsert(jams), Wiggle()):
         reg.register(s)
     return Engine(reg), count
 

@@ -160,8 +160,8 @@ def real_oracle_episode(name: str, seed: int, trace_path=None, horizon: int = 25
 def test_oracle_episode_end_to_end_in_the_simulator(name, parts, tmp_path):
     """The shipped tree, real skills, oracle, true poses. FMB is evaluated per object, as in
     the paper; the Stool case assembles one leg and then its foot (the dependency). Episodes
-    are not bit-identical (planning has wall-clock budgets) and the oracle's measured SR is
-    below 100 % (see the suite reports), so the test asks for success within two seeds; every
+    are reproducible, but the oracle's measured SR is below 100 % (see the suite reports), so
+    the test asks for success within two seeds; every
     episode must end with a complete trace and a reason, never a crash."""
     _, missing = _real_skills()
     if missing:

@@ -66,13 +66,17 @@ class _TruePoses:
         return self._be.body_pose(name)
 
 
+GRASP_FAILS_BEFORE_SWITCHING = 2  # failed GRASPs of a part before another ready part goes first
+
+
 class OraclePolicy:
     """Privileged scripted expert. Each decision it looks at the *true* state:
 
     1. a part that is truly in place but still booked as held, or held while inserted, is
        released (RELEASE if the tree offers it);
     2. the target is the part in the hand, else the first part in task order that is not truly
-       inserted and whose prerequisites truly are;
+       inserted and whose prerequisites truly are (parts whose GRASP failed twice go after the
+       other ready parts);
     3. held and upright -> INSERT (after ``insert_retries`` failed inserts of it in a row:
        PLACE it and regrasp); held and not upright -> REORIENT; not held -> GRASP, first
        PLACE-ing anything else the bookkeeping says is held.
@@ -122,6 +126,11 @@ class OraclePolicy:
         # 2. the target
         ready = [p for p in parts_here if p not in inserted
                  and all(q in inserted or q in observation.done for q in task.prerequisites(p))]
+        # a part that keeps failing to be grasped (crowded by its neighbours, at the edge of the
+        # reach) waits while other ready parts go first; moving those often frees it
+        grasp_fails = {p: sum(1 for r in history if r.skill == "GRASP" and r.part == p
+                              and r.outcome == "failure") for p in ready}
+        ready.sort(key=lambda p: grasp_fails[p] // GRASP_FAILS_BEFORE_SWITCHING)
         target = held if held is not None and held not in inserted else (ready[0] if ready
                                                                          else None)
         if target is None:
