@@ -231,3 +231,25 @@ def test_an_arbiter_without_until_succeeds_with_its_first_successful_child(tmp_p
     assert res.ok and len(ctx.world.state.done) == 4
     arbiters = [n["name"] for n in trace.header["nodes"] if n["type"] == "arbiter"]
     assert arbiters == ["place leg_1", "place leg_2", "place foot_1", "place foot_2"]
+
+
+def test_oracle_skips_a_ready_part_it_cannot_grasp_now_for_one_it_can():
+    import numpy as np
+
+    from arch_bt.engine.arbiter import Observation, Option
+    from arch_bt.geometry import Pose
+    from arch_bt.skill import Violation
+    from tests.test_engine_fakes import fake_context
+
+    ctx = fake_context()
+
+    def grasp(part, ok):
+        return Option(f"GRASP({part})", "grasp", 0, "GRASP", {"part": part}, {"part": part}, ok,
+                      () if ok else (Violation("collision", "the hand would hit a neighbour"),))
+
+    obs = Observation(0, 0.0, Pose(), 0.08, np.zeros(6), None, frozenset(), {}, "start")
+    options = [grasp("leg_1", False), grasp("leg_2", True)]
+    d = OraclePolicy(ctx).decide(obs, options, [])
+    assert d.choice == "GRASP(leg_2)"
+    d = OraclePolicy(ctx).decide(obs, [grasp("leg_1", True), grasp("leg_2", True)], [])
+    assert d.choice == "GRASP(leg_1)"  # both graspable: task order

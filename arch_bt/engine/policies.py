@@ -75,8 +75,8 @@ class OraclePolicy:
     1. a part that is truly in place but still booked as held, or held while inserted, is
        released (RELEASE if the tree offers it);
     2. the target is the part in the hand, else the first part in task order that is not truly
-       inserted and whose prerequisites truly are (parts whose GRASP failed twice go after the
-       other ready parts);
+       inserted and whose prerequisites truly are (parts whose GRASP failed twice, or is not
+       feasible now, go after the other ready parts);
     3. held and upright -> INSERT (after ``insert_retries`` failed inserts of it in a row:
        PLACE it and regrasp); held and not upright -> REORIENT; not held -> GRASP, first
        PLACE-ing anything else the bookkeeping says is held.
@@ -130,7 +130,10 @@ class OraclePolicy:
         # reach) waits while other ready parts go first; moving those often frees it
         grasp_fails = {p: sum(1 for r in history if r.skill == "GRASP" and r.part == p
                               and r.outcome == "failure") for p in ready}
-        ready.sort(key=lambda p: grasp_fails[p] // GRASP_FAILS_BEFORE_SWITCHING)
+        # and a part that cannot be grasped now (a neighbour is in the way of the hand) waits
+        # for one that can
+        ready.sort(key=lambda p: (grasp_fails[p] // GRASP_FAILS_BEFORE_SWITCHING,
+                                  _pick(options, "GRASP", p) is None))
         target = held if held is not None and held not in inserted else (ready[0] if ready
                                                                          else None)
         if target is None:
