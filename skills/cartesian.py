@@ -77,6 +77,8 @@ def linear(backend: Backend, target: Pose, speed: float = 0.05, guard: ForceGuar
             q_new = backend.solve_ik(cmd, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=1)
             if q_new is None:
                 q_new = backend.solve_ik(cmd, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=4)
+            if q_new is None:  # near a joint limit the damped steps converge slowly
+                q_new = backend.solve_ik(cmd, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=50)
             if q_new is None:
                 return MoveResult(MoveOutcome.NO_IK, k, peak, backend.ee_pose())
             q = q_new

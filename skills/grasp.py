@@ -44,6 +44,7 @@ DEFAULT_APPROACH = 0.08
 FINGERTIP_BELOW_TCP = 0.0074
 #: finger opening beyond the expected span while approaching (m, total)
 OPEN_MARGIN = 0.016
+GRASP_PLANS_COMPARED = 4  # feasible candidates compared for their distance to joint limits
 UPRIGHT_COS = math.cos(math.radians(30))
 SIDE_COS = math.cos(math.radians(60))
 
@@ -156,6 +157,7 @@ class Grasp:
         approach = params.approach if params.approach is not None else APPROACH_BY_KIND.get(kind, DEFAULT_APPROACH)
         fingers = [(f, params.part) for f in mo.collision.finger_links]
         last = [Violation("no_ik", "no grasp candidate")]
+        plans: list[GraspPlan] = []
         for tcp, width, mode in cands:
             if width > ctx.task.workcell.gripper.max_width - 0.01:
                 last = [Violation("grasp_pose", f"span {width * 1000:.0f} mm exceeds the gripper")]
@@ -171,8 +173,20 @@ class Grasp:
             if not g.ok:
                 last = [Violation(g.reason, f"grasp pose: {g.message}")]
                 continue
-            return GraspPlan(tcp, pre, a.solutions[0], g.solutions[0], width, mode), []
-        return None, last
+            plans.append(GraspPlan(tcp, pre, a.solutions[0], g.solutions[0], width, mode))
+            if len(plans) >= GRASP_PLANS_COMPARED:
+                break
+        if not plans:
+            return None, last
+        # The straight descent from pre-grasp to grasp is servoed: a plan that starts near a
+        # joint limit (the wrist's, usually) can run into it on the way down. Of the first few
+        # feasible candidates, take the one farthest from every joint limit.
+        lo, hi = mo.robot.lower, mo.robot.upper
+
+        def margin(plan: GraspPlan) -> float:
+            return float(min(np.min(np.minimum(q - lo, hi - q)) for q in (plan.q_pre, plan.q_grasp)))
+
+        return max(plans, key=margin), []
 
     @staticmethod
     def _open_width(ctx, width: float) -> float:
