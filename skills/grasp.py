@@ -45,6 +45,7 @@ FINGERTIP_BELOW_TCP = 0.0074
 #: finger opening beyond the expected span while approaching (m, total)
 OPEN_MARGIN = 0.016
 GRASP_PLANS_COMPARED = 4  # feasible candidates compared for their distance to joint limits
+JOINT_MARGIN = 0.25  # rad from every joint limit at pre-grasp and grasp: a candidate that is clear
 UPRIGHT_COS = math.cos(math.radians(30))
 SIDE_COS = math.cos(math.radians(60))
 
@@ -173,20 +174,25 @@ class Grasp:
             if not g.ok:
                 last = [Violation(g.reason, f"grasp pose: {g.message}")]
                 continue
-            plans.append(GraspPlan(tcp, pre, a.solutions[0], g.solutions[0], width, mode))
+            plan = GraspPlan(tcp, pre, a.solutions[0], g.solutions[0], width, mode)
+            if self._limit_margin(mo, plan) >= JOINT_MARGIN:
+                return plan, []
+            plans.append(plan)
             if len(plans) >= GRASP_PLANS_COMPARED:
                 break
         if not plans:
             return None, last
         # The straight descent from pre-grasp to grasp is servoed: a plan that starts near a
-        # joint limit (the wrist's, usually) can run into it on the way down. Of the first few
-        # feasible candidates, take the one farthest from every joint limit.
+        # joint limit (the wrist's, usually) can run into it on the way down. The first
+        # candidate clear of every limit is taken (the candidate order is the part's own
+        # frame, which later primitives were tuned with); if none of the first few is, the
+        # one farthest from the limits.
+        return max(plans, key=lambda pl: self._limit_margin(mo, pl)), []
+
+    @staticmethod
+    def _limit_margin(mo, plan: GraspPlan) -> float:
         lo, hi = mo.robot.lower, mo.robot.upper
-
-        def margin(plan: GraspPlan) -> float:
-            return float(min(np.min(np.minimum(q - lo, hi - q)) for q in (plan.q_pre, plan.q_grasp)))
-
-        return max(plans, key=margin), []
+        return float(min(np.min(np.minimum(q - lo, hi - q)) for q in (plan.q_pre, plan.q_grasp)))
 
     @staticmethod
     def _open_width(ctx, width: float) -> float:
