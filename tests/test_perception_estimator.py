@@ -155,8 +155,6 @@ def test_an_end_for_end_ambiguity_is_flagged_never_returned_as_good(lying_beam_s
 
 @pytest.mark.sim
 def test_perception_world_re_estimates_a_part_after_it_moved():
-    import pybullet as p
-
     from arch_bt.backends.scene import build_scene
     from perception.errors import PartNotPerceived
     from perception.world import PerceptionWorld
@@ -171,16 +169,10 @@ def test_perception_world_re_estimates_a_part_after_it_moved():
         before = world.part_pose("foot_1")
         assert world.part_pose("base") == task.fixed_pose("base")
         assert world.score()["foot_1"]["t_m"] < 3e-3
-        # a disturbance, by physics: shove the foot sideways and let it settle (pybullet clears
-        # an external force after one physics substep: ~14/8 N on average over a control step)
-        uid = be.body_uid("foot_1")
-        p.changeDynamics(uid, -1, activationState=p.ACTIVATION_STATE_WAKE_UP,
-                         physicsClientId=be.client_id)  # resting parts sleep until touched
-        for _ in range(10):
-            p.applyExternalForce(uid, -1, (0.0, 14.0, 0.0), be.body_pose("foot_1").position,
-                                 p.WORLD_FRAME, physicsClientId=be.client_id)
-            be.step(1)
-        be.step(100)
+        # a disturbance, by physics: shove the foot sideways (14 N for 10 ms, through the
+        # backend, which wakes a resting part) and let it settle
+        be.apply_force("foot_1", np.array([0.0, 14.0, 0.0]), 0.01)
+        be.step(110)
         moved = be.body_pose("foot_1").distance_to(before)[0]
         assert moved > 0.01
         assert world.part_pose("foot_1") == before  # not re-estimated until asked
