@@ -253,3 +253,28 @@ def test_oracle_skips_a_ready_part_it_cannot_grasp_now_for_one_it_can():
     assert d.choice == "GRASP(leg_2)"
     d = OraclePolicy(ctx).decide(obs, [grasp("leg_1", True), grasp("leg_2", True)], [])
     assert d.choice == "GRASP(leg_1)"  # both graspable: task order
+
+
+def test_oracle_inserts_from_a_side_grasp_when_the_tree_cannot_reorient():
+    """A leg that fell on its side and was grasped so: with no REORIENT among the options, the
+    oracle tries INSERT (its pre-insert pose follows the grasp) before putting the part down."""
+    import numpy as np
+
+    from arch_bt.engine.arbiter import Observation, Option
+    from arch_bt.geometry import Pose
+    from tests.test_engine_fakes import fake_context
+
+    ctx = fake_context()
+    ctx.backend.held = "leg_1"
+    ctx.backend.poses["leg_1"] = Pose((0.45, -0.3, 0.02), (0.7071068, 0.0, 0.0, 0.7071068))  # lying
+    ctx.world.state.held = "leg_1"
+
+    def opt(skill, ok=True):
+        return Option(f"{skill}(leg_1)", skill.lower(), 0, skill, {"part": "leg_1"},
+                      {"part": "leg_1"}, ok)
+
+    obs = Observation(0, 0.0, Pose(), 0.03, np.zeros(6), "leg_1", frozenset(), {}, "after_success")
+    d = OraclePolicy(ctx).decide(obs, [opt("GRASP", False), opt("INSERT"), opt("PLACE")], [])
+    assert d.choice == "INSERT(leg_1)" and "side grasp" in d.reason
+    d = OraclePolicy(ctx).decide(obs, [opt("INSERT", False), opt("PLACE")], [])
+    assert d.choice == "PLACE(leg_1)"

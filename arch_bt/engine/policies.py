@@ -78,7 +78,8 @@ class OraclePolicy:
        inserted and whose prerequisites truly are (parts whose GRASP failed twice, or is not
        feasible now, go after the other ready parts);
     3. held and upright -> INSERT (after ``insert_retries`` failed inserts of it in a row:
-       PLACE it and regrasp); held and not upright -> REORIENT; not held -> GRASP, first
+       PLACE it and regrasp); held and not upright -> REORIENT, else INSERT from the side grasp
+       if the tree has no REORIENT for it, else PLACE; not held -> GRASP, first
        PLACE-ing anything else the bookkeeping says is held.
 
     It only chooses feasible options; when nothing it wants is feasible it gives up with the
@@ -157,6 +158,10 @@ class OraclePolicy:
                 wants.append(("INSERT", target, f"holding {target} upright"))
             else:
                 wants.append(("REORIENT", target, f"holding {target} on its side"))
+                # a tree without REORIENT (no fixture for this part): the insertion itself can
+                # turn the part upright with the hand (its pre-insert pose follows the grasp)
+                wants.append(("INSERT", target, f"holding {target} on its side: insert from "
+                                                "the side grasp"))
                 wants.append(("PLACE", target, f"cannot reorient {target}: put it down"))
         else:
             if booked is not None and booked != target:
