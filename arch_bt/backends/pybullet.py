@@ -41,7 +41,8 @@ _PYBULLET_DATA = "pybullet_data:"
 #: lying on the table rocks on its facets for seconds after being dropped.
 ROLLING_FRICTION = 1e-4
 #: Bodies slower than this (m/s, rad/s) for Bullet's deactivation time (2 s) go to sleep; a
-#: contact with an active body (the hand, another part) wakes them.
+#: contact with an active body (the hand, another part) wakes them. (The speed-up for resting
+#: parts is :mod:`arch_bt.backends.resting`: sleeping alone saves nothing here.)
 SLEEP_THRESHOLD = 0.005
 
 
@@ -187,8 +188,8 @@ class PyBulletBackend:
                   collisionMargin=self.workcell.physics.collision_margin)
         if diag is not None:
             kw["localInertiaDiagonal"] = list(np.asarray(diag, float))
-            # Resting parts sleep until something touches them: a part standing on its
-            # 35-piece socket side otherwise costs ~0.17 ms of narrow-phase per physics step.
+            # Bullet's sleeping is kept on, but it does not skip a resting multibody part's
+            # narrow phase (measured); the saving comes from arch_bt/backends/resting.py.
             kw["activationState"] = p.ACTIVATION_STATE_ENABLE_SLEEPING
             kw["sleepThreshold"] = SLEEP_THRESHOLD
         p.changeDynamics(uid, -1, physicsClientId=cid, **kw)
