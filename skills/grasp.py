@@ -191,8 +191,7 @@ class Grasp:
 
     @staticmethod
     def _limit_margin(mo, plan: GraspPlan) -> float:
-        lo, hi = mo.robot.lower, mo.robot.upper
-        return float(min(np.min(np.minimum(q - lo, hi - q)) for q in (plan.q_pre, plan.q_grasp)))
+        return float(min(np.min(mo.robot.limit_margin(q)) for q in (plan.q_pre, plan.q_grasp)))
 
     @staticmethod
     def _open_width(ctx, width: float) -> float:

@@ -155,6 +155,11 @@ class RobotModel:
     def dof(self) -> int:
         return len(self._arm_index)
 
+    def limit_margin(self, q: np.ndarray) -> np.ndarray:
+        """Per joint, how far ``q`` is from its nearer joint limit (rad; negative outside)."""
+        q = np.asarray(q, float)
+        return np.minimum(q - self.lower, self.upper - q)
+
     def link_poses(self, q: np.ndarray, finger_width: float = 0.0) -> dict[str, np.ndarray]:
         """World pose (4, 4) of every link for arm joints ``q`` and gripper opening (m)."""
         q = np.asarray(q, float)

@@ -170,10 +170,9 @@ class MotionServices:
                     last_pairs = pairs
         if found:
             ref = seeds[0]
-            lo, hi = self.robot.lower, self.robot.upper
 
             def cost(q: np.ndarray) -> float:  # near the seed, away from the joint limits
-                margin = np.minimum(q - lo, hi - q)
+                margin = self.robot.limit_margin(q)
                 return float(np.sum(np.abs(q - ref)) + 10.0 * np.sum(np.clip(0.2 - margin, 0, None)))
 
             found.sort(key=cost)
