@@ -7,6 +7,12 @@ the held part attached, timed by TOPP-RA. The pre-insert TCP is computed from th
 world model has for the held part (its estimate relative to the hand), so an off-centre grasp
 still brings the part's tip onto g's axis; if the part swung in the fingers during the transfer,
 up to ``ALIGN_TRIES`` straight-line corrections bring it back before the insertion starts.
+
+Which goal: a joint with rotational symmetry has several equally good goal yaws (six for the
+hexagon, any for a round leg). The one taken is the nearest to the part's yaw in the hand whose
+pre-insert and inserted arm configurations both stay ``CLEAR_OF_LIMITS`` from every joint
+limit, else the one farthest from the limits: the nearest alone left the wrist at its limit
+during the insertion on some FMB and Stool grasps (``no_ik`` mid-insertion).
 """
 
 from __future__ import annotations
@@ -15,10 +21,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from arch_bt.geometry import Pose
+from dataclasses import replace
+
+from arch_bt.geometry import Pose, rpy_to_quat
 from arch_bt.skill import SkillResult, SkillRun, Violation
+from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
 from skills.cartesian import linear
 from skills.insert.skill import InsertParams, InsertSkill, estimated_goal, pre_insert_tcp
+from skills.kinematics import CLEAR_OF_LIMITS
 from skills.motion import missing_services, plan_and_execute, services_of
 
 #: tip height above the opening at the end of the transfer (m)
@@ -29,6 +39,21 @@ RETREAT_SPEED = 0.03  # m/s
 NEAR_AXIS = 0.01  # m: a TCP this close to the pre-insert axis, below it, is still at the hole
 ALIGN_TRIES = 2  # straight-line corrections onto the pre-insert pose after the transfer
 LOST_GRIP_WIDTH = 0.003  # m: fingers closer than this (or half the part's width) hold nothing
+CONTINUOUS_YAWS = 8  # goal yaws tried for a joint that fits at any yaw
+
+
+def symmetric_goals(goal: Pose, axis: Pose, order: int, part_yaw_in_goal: float = 0.0) -> list[Pose]:
+    """``goal`` turned about the joint's axis (``axis``: a frame in the part's frame, see
+    :func:`arch_bt.tasks.joints.joint_axis_in_part`) by every symmetry of the joint
+    (``order`` 0: any yaw, sampled), nearest first to ``part_yaw_in_goal`` (rad)."""
+    n = CONTINUOUS_YAWS if order == 0 else max(1, order)
+    period = 2 * np.pi / n
+    base = part_yaw_in_goal if order == 0 else 0.0  # any yaw fits: start from the part's own
+    yaws = [base + k * period for k in range(n)]
+    wrap = lambda a: (a + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
+    yaws.sort(key=lambda a: abs(wrap(a - part_yaw_in_goal)))
+    return [goal @ axis @ Pose((0.0, 0.0, 0.0), tuple(rpy_to_quat(0.0, 0.0, float(a)).tolist())) @ axis.inverse()
+            for a in yaws]
 
 
 class ApproachAndInsert:
@@ -40,6 +65,43 @@ class ApproachAndInsert:
     def __init__(self, insert: InsertSkill):
         self.insert = insert
 
+    def choose_goal(self, ctx: Any, params: InsertParams) -> Pose:
+        """The goal this attempt inserts at (see the module docstring): the estimated goal, or
+        one of its symmetry-equivalent yaws."""
+        goal = params.goal if params.goal is not None else estimated_goal(ctx, params.part)
+        task = ctx.task
+        axis = joint_axis_in_part(task, params.part)
+        order = joint_symmetry_order(task, params.part)
+        if order == 1 or ctx.world.state.held != params.part:
+            return goal
+        rel = (goal @ axis).inverse() @ (ctx.world.part_pose(params.part) @ axis)
+        yaw = float(np.arctan2(rel.rotation[1, 0], rel.rotation[0, 0]))
+        mo = services_of(ctx)
+        if mo is None:
+            return goal
+        be = ctx.backend
+        tcp_from_part = be.ee_pose().inverse() @ ctx.world.part_pose(params.part)
+        best, best_margin = goal, -np.inf
+        for g in symmetric_goals(goal, axis, order, yaw):
+            pre = self._pre_insert_for(ctx, params, g, tcp_from_part)
+            ans = mo.ik(be, pre, max_solutions=1)
+            if not ans.ok:
+                continue
+            q_in = be.solve_ik(g @ tcp_from_part.inverse(), seed=ans.solutions[0])
+            if q_in is None:
+                continue
+            margin = float(min(np.min(mo.robot.limit_margin(q)) for q in (ans.solutions[0], q_in)))
+            if margin >= CLEAR_OF_LIMITS:
+                return g
+            if margin > best_margin:
+                best, best_margin = g, margin
+        return best
+
+    @staticmethod
+    def _pre_insert_for(ctx: Any, params: InsertParams, goal: Pose, tcp_from_part: Pose) -> Pose:
+        depth = ctx.task.part(params.part).goal.depth
+        return goal @ Pose((0.0, 0.0, depth + APPROACH_HEIGHT)) @ tcp_from_part.inverse()
+
     def pre_insert_tcp(self, ctx: Any, params: InsertParams) -> Pose:
         """TCP pose that puts the held part's tip APPROACH_HEIGHT above the estimated goal,
         for the grasp the world model currently has (the part may have turned in the hand
@@ -48,9 +110,7 @@ class ApproachAndInsert:
         if ctx.world.state.held != params.part:
             return pre_insert_tcp(ctx.task, params.part, goal, APPROACH_HEIGHT)
         tcp_from_part = ctx.backend.ee_pose().inverse() @ ctx.world.part_pose(params.part)
-        depth = ctx.task.part(params.part).goal.depth
-        part_above = goal @ Pose((0.0, 0.0, depth + APPROACH_HEIGHT))
-        return part_above @ tcp_from_part.inverse()
+        return self._pre_insert_for(ctx, params, goal, tcp_from_part)
 
     def _lost_grip(self, ctx: Any, params: InsertParams) -> bool:
         """The part is booked as held but the fingers have closed past it: it slipped out.
@@ -74,6 +134,7 @@ class ApproachAndInsert:
         if mo is None:
             return missing_services()
         mo.sync(ctx.world, ctx.backend)
+        params = replace(params, goal=self.choose_goal(ctx, params))
         ans = mo.ik(ctx.backend, self.pre_insert_tcp(ctx, params))
         return [] if ans.ok else [Violation(ans.reason, f"pre-insert pose: {ans.message}")]
 
@@ -85,6 +146,7 @@ class ApproachAndInsert:
             violations = self.preconditions(ctx, params)
             if violations:
                 return SkillResult.from_violations(violations)
+            params = replace(params, goal=self.choose_goal(ctx, params))
             target = self.pre_insert_tcp(ctx, params)
             if self._near_axis(be.ee_pose(), target):
                 # Still at the hole (a previous attempt failed there): back out along the axis;

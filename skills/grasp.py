@@ -32,6 +32,7 @@ import numpy as np
 from arch_bt.geometry import Pose, matrix_to_quat
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from skills.cartesian import ForceGuard, MoveOutcome
+from skills.kinematics import CLEAR_OF_LIMITS
 from skills.motion import hold_position, linear, missing_services, plan_and_execute, services_of, wait
 
 #: pre-grasp height above the grasp pose, per CAD kind (m): clears the part's top and neighbours
@@ -45,7 +46,11 @@ FINGERTIP_BELOW_TCP = 0.0074
 #: finger opening beyond the expected span while approaching (m, total)
 OPEN_MARGIN = 0.016
 GRASP_PLANS_COMPARED = 4  # feasible candidates compared for their distance to joint limits
-JOINT_MARGIN = 0.25  # rad from every joint limit at pre-grasp and grasp: a candidate that is clear
+JOINT_MARGIN = CLEAR_OF_LIMITS  # rad from every joint limit at pre-grasp and grasp: a candidate that is clear
+#: side grasps: offsets along the part's axis from its grasp site (m), tried in this order
+#: (those that would put the finger pads off the part's end are skipped)
+SIDE_SHIFTS = (0.0, 0.02, -0.02, 0.04, -0.04, 0.06, -0.06, 0.08, -0.08)
+SIDE_PAD = 0.012  # m of finger pad either side of the grasp point that must be on the part
 UPRIGHT_COS = math.cos(math.radians(30))
 SIDE_COS = math.cos(math.radians(60))
 
@@ -70,8 +75,21 @@ def _tcp_frame(position: np.ndarray, closing: np.ndarray) -> Pose:
     return Pose(tuple(position.tolist()), tuple(matrix_to_quat(R).tolist()))
 
 
-def grasp_candidates(ctx, part: str, site: str = "grasp") -> tuple[list[tuple[Pose, float, str]], str]:
-    """(TCP pose, finger span, mode) candidates for the part's estimated pose, or ([], why)."""
+def _span_at(geom, z: float, closing_part: np.ndarray, pad: float = SIDE_PAD) -> float | None:
+    """Span (m) of the part along ``closing_part`` (part frame) at height ``z`` of its own axis;
+    None where the finger pads (``pad`` either side of ``z``) would not be on the part."""
+    pieces = [pc for pc in geom.collision if pc[:, 2].min() <= z <= pc[:, 2].max()]
+    if not pieces:
+        return None
+    allz = np.concatenate(geom.collision)[:, 2]
+    if z - pad < allz.min() or z + pad > allz.max():
+        return None
+    return float(np.ptp(np.concatenate(pieces) @ closing_part))  # prisms along z
+
+
+def grasp_candidates(ctx, part: str, site: str = "grasp") -> tuple[list[tuple[Pose, float, str, float]], str]:
+    """(TCP pose, finger span, mode, shift along the part's axis) candidates for the part's
+    estimated pose, or ([], why)."""
     geom = ctx.task.geometry(part)
     if site not in geom.sites:
         return [], f"part {part!r} has no site {site!r}; sites: {', '.join(geom.sites)}"
@@ -87,34 +105,40 @@ def grasp_candidates(ctx, part: str, site: str = "grasp") -> tuple[list[tuple[Po
         axis = Rs[:, 2]
         closing = np.cross([0.0, 0.0, 1.0], axis)
         closing /= np.linalg.norm(closing)
-        # span across the part near the site, along the closing direction (part frame)
         site_z = geom.sites[site].p[2]
-        pieces = [pc for pc in geom.collision if pc[:, 2].min() <= site_z <= pc[:, 2].max()]
-        if not pieces:
-            return [], f"no collision piece of {part!r} spans its {site!r} site"
-        near = np.concatenate(pieces)  # prisms along z: their section at the site is the span
         c_part = P.rotation.T @ closing
-        width, mode = float(np.ptp(near @ c_part)), "side"
+        out = []
+        # At the site first; then further along the part's axis, for a part that lies where
+        # the site itself cannot be reached (a leg that fell against another part).
+        for dz in SIDE_SHIFTS:
+            width = _span_at(geom, site_z + dz, c_part, pad=SIDE_PAD if dz else 0.0)
+            if width is None:
+                continue
+            position = S.p + axis * dz
+            position[2] = max(position[2], FINGERTIP_BELOW_TCP + 0.006)  # fingertips off the table
+            for sign in (1.0, -1.0):
+                out.append((_tcp_frame(position, sign * closing), width, "side", dz))
+        if not out:
+            return [], f"no collision piece of {part!r} spans its {site!r} site"
+        return out, ""
     else:
         return [], f"part {part!r} is tilted ({math.degrees(math.acos(zc)):.0f} deg): no grasp"
     if width is None:
         return [], f"part {part!r} is not graspable (no grasp width)"
     # closing directions: the part's z symmetry (upright only) and the gripper's own pi symmetry
-    order = geom.z_symmetry_order if mode == "top" else 1
+    order = geom.z_symmetry_order
     n_axes = 8 if order == 0 else max(1, order)
     step = (2 * math.pi / n_axes) if order != 0 else math.pi / 8
-    if mode == "top" and order in (2,):
+    if order in (2,):
         n_axes = 1  # pi symmetry of the part = the gripper's own
     position = S.p.copy()
-    if mode == "side":  # keep the fingertips off the table
-        position[2] = max(position[2], FINGERTIP_BELOW_TCP + 0.006)
     out = []
     for k in range(n_axes):
         a = k * step
         c = np.array([math.cos(a) * closing[0] - math.sin(a) * closing[1],
                       math.sin(a) * closing[0] + math.cos(a) * closing[1], 0.0])
         for sign in (1.0, -1.0):
-            out.append((_tcp_frame(position, sign * c), float(width), mode))
+            out.append((_tcp_frame(position, sign * c), float(width), mode, 0.0))
     return out, ""
 
 
@@ -158,8 +182,10 @@ class Grasp:
         approach = params.approach if params.approach is not None else APPROACH_BY_KIND.get(kind, DEFAULT_APPROACH)
         fingers = [(f, params.part) for f in mo.collision.finger_links]
         last = [Violation("no_ik", "no grasp candidate")]
-        plans: list[GraspPlan] = []
-        for tcp, width, mode in cands:
+        plans: list[tuple[GraspPlan, float]] = []
+        for tcp, width, mode, shift in cands:
+            if plans and shift != plans[-1][1]:
+                break  # a grasp at the site itself, if any is feasible, beats a shifted one
             if width > ctx.task.workcell.gripper.max_width - 0.01:
                 last = [Violation("grasp_pose", f"span {width * 1000:.0f} mm exceeds the gripper")]
                 continue
@@ -177,7 +203,7 @@ class Grasp:
             plan = GraspPlan(tcp, pre, a.solutions[0], g.solutions[0], width, mode)
             if self._limit_margin(mo, plan) >= JOINT_MARGIN:
                 return plan, []
-            plans.append(plan)
+            plans.append((plan, shift))
             if len(plans) >= GRASP_PLANS_COMPARED:
                 break
         if not plans:
@@ -187,7 +213,7 @@ class Grasp:
         # candidate clear of every limit is taken (the candidate order is the part's own
         # frame, which later primitives were tuned with); if none of the first few is, the
         # one farthest from the limits.
-        return max(plans, key=lambda pl: self._limit_margin(mo, pl)), []
+        return max((pl for pl, _ in plans), key=lambda pl: self._limit_margin(mo, pl)), []
 
     @staticmethod
     def _limit_margin(mo, plan: GraspPlan) -> float:

@@ -25,6 +25,10 @@ from arch_bt.workcell import WorkcellConfig
 _PYBULLET_DATA = "pybullet_data:"
 
 
+#: rad from every joint limit that counts as clear of the limits (a servoed straight-line motion
+#: that starts closer can run into a limit on the way)
+CLEAR_OF_LIMITS = 0.25
+
 class KinematicsError(ArchError):
     """The URDF cannot be read as a serial chain with the configured joints."""
 

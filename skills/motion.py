@@ -21,6 +21,7 @@ Execution helpers here are generators that follow the skill contract: they comma
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Generator
 from dataclasses import dataclass, field
 
@@ -63,6 +64,11 @@ class IKAnswer:
     @property
     def ok(self) -> bool:
         return bool(self.solutions)
+
+
+#: the held part has moved this much in the hand: the collision model re-attaches it
+REATTACH_M = 0.001
+REATTACH_RAD = math.radians(1.0)
 
 
 class MotionServices:
@@ -123,6 +129,13 @@ class MotionServices:
             if backend is None:
                 raise ValueError("sync(): the backend is needed to attach the held part")
             self.attach(held, backend.ee_pose().inverse() @ world.part_pose(held))
+        elif held is not None and backend is not None:
+            # The part can turn in the fingers (a jammed insertion tilts it): a stale in-hand
+            # transform made every pre-insert pose "collide" after a failed attempt.
+            now = backend.ee_pose().inverse() @ world.part_pose(held)
+            dt, dr = now.distance_to(self.tcp_from_held)
+            if dt > REATTACH_M or dr > REATTACH_RAD:
+                self.attach(held, now)
 
     def attach(self, name: str, tcp_from_part: Pose) -> None:
         if self._held is not None:

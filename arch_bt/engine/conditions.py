@@ -22,6 +22,7 @@ import numpy as np
 
 from arch_bt.errors import ArchError
 from arch_bt.geometry import Pose
+from arch_bt.tasks.joints import joint_axis_in_part
 
 #: argument kinds a condition declares
 ARG_KINDS = ("part", "body", "number")
@@ -101,8 +102,11 @@ def goal_relative_to_receptacle(task: Any, world: Any, part: str) -> Pose:
 
 
 def insertion_error(task: Any, world: Any, part: str) -> InsertionError:
+    """Measured on the joint's axis (a symmetric peg seated at another of its equivalent yaws
+    is home, even where its frame origin is off that axis, as the FMB star's is)."""
     goal = goal_relative_to_receptacle(task, world, part)
-    d = goal.inverse() @ world.part_pose(part)
+    axis = joint_axis_in_part(task, part)
+    d = (goal @ axis).inverse() @ (world.part_pose(part) @ axis)
     z = d.rotation[:, 2]
     tilt = math.acos(float(np.clip(z[2], -1.0, 1.0)))
     return InsertionError(float(d.p[2]), float(np.hypot(d.p[0], d.p[1])), tilt)

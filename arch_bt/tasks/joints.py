@@ -33,3 +33,23 @@ def joint_symmetry_order(task: TaskSpec, part: str) -> int:
     geom = task.geometry(part)
     male = task.geometry(spec.goal.receptacle) if "socket" in geom.sites else geom
     return male.z_symmetry_order
+
+
+def joint_axis_in_part(task: TaskSpec, part: str):
+    """A frame in ``part``'s frame on the joint's symmetry axis (its z), at the tip's height:
+    the axis that symmetry-equivalent goal yaws turn about.
+
+    A part with a ``socket`` turns about the socket's axis (the leg it slides onto). A male
+    part turns about its own axis of symmetry, which passes through its centroid; that is not
+    always the frame origin (an FMB peg's origin is its profile's bounding-box centre, which
+    for the star is 1.9 mm off its centre)."""
+    import numpy as np
+
+    from arch_bt.geometry import Pose
+
+    geom = task.geometry(part)
+    tip = geom.sites["tip"]
+    if "socket" in geom.sites or joint_symmetry_order(task, part) == 1:
+        return tip
+    _, com, _, _ = geom.mass_properties(1.0)
+    return Pose((float(com[0]), float(com[1]), float(tip.p[2])), tip.orientation)
