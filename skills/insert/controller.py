@@ -194,13 +194,26 @@ class ServoBase:
         return nominal_action(obs)
 
 
-def make_base(name: str, dt: float):
+def make_base(name: str, dt: float, params: dict | None = None):
     """The base controller a residual policy was trained on: ``servo`` (:class:`ServoBase`) or
-    ``spiral`` (the scripted baseline, :class:`skills.insert.scripted.ScriptedInsert`)."""
+    ``spiral`` (the scripted baseline, :class:`skills.insert.scripted.ScriptedInsert`, with the
+    :class:`~skills.insert.scripted.SpiralConfig` fields ``params``; a checkpoint records them
+    so that later changes to the defaults cannot change a shipped policy)."""
     if name == "servo":
         return ServoBase()
     if name == "spiral":
-        from skills.insert.scripted import ScriptedInsert
+        from skills.insert.scripted import ScriptedInsert, SpiralConfig
 
-        return ScriptedInsert(dt=dt)
+        return ScriptedInsert(SpiralConfig.from_dict(params or {}), dt=dt)
     raise ValueError(f"unknown INSERT base controller {name!r}; known: servo, spiral")
+
+
+def base_params(name: str) -> dict:
+    """The current parameters of base ``name`` (what a new checkpoint records)."""
+    if name == "spiral":
+        from dataclasses import asdict
+
+        from skills.insert.scripted import SpiralConfig
+
+        return asdict(SpiralConfig())
+    return {}

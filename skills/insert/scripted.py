@@ -8,12 +8,18 @@ policy, so the comparison is about the strategy only. Phases:
    pressing lightly and move the tip along an Archimedean spiral about g's axis in g's xy plane
    (pitch ``pitch`` per turn, ``speed`` along the path, out to ``max_radius``, then back in);
 3. *insert*: when the tip has dropped ``drop`` below the height where contact was made, the
-   part is in the hole: hold the lateral position and go straight down.
+   part is in the hole: hold the lateral position and go straight down. A drop can be false
+   (the part slides up in the friction grasp, or a corner catches the rim): if the tip stops
+   going down under force for ``stall_s`` while still above g's bottom, the search resumes
+   where it left off, with the contact height re-measured.
+
+The normal force is regulated around ``press_force`` (less friction drag on the spiral, less
+grasp slip).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -23,11 +29,24 @@ from skills.insert.controller import ACTION_DIM, nominal_action
 @dataclass(frozen=True)
 class SpiralConfig:
     contact_force: float = 6.0  # N along g's z that means "on the surface"
-    press_force: float = 8.0  # N the search presses with
-    pitch: float = 0.0012  # m between spiral turns (about the clearance)
-    speed: float = 0.008  # m/s along the spiral
+    press_force: float = 6.0  # N the search presses with
+    pitch: float = 0.0022  # m between spiral turns (below twice the per-side clearance)
+    speed: float = 0.010  # m/s along the spiral (the controller's lateral speed limit)
     max_radius: float = 0.006  # m
     drop: float = 0.0015  # m below the contact height that means "in the hole"
+    stall_s: float = 0.4  # s without descending under force in *insert* -> back to search
+    stall_progress: float = 0.001  # m of descent that counts as progress
+    in_hole: float = 0.004  # m below the contact height: surely in the hole (no false drop)
+
+    @staticmethod
+    def from_dict(d: dict) -> "SpiralConfig":
+        known = {f.name for f in fields(SpiralConfig)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"SpiralConfig: unknown parameter(s) {', '.join(unknown)}; known: "
+                             f"{', '.join(sorted(known))}")
+        return SpiralConfig(**{k: float(v) for k, v in d.items()})
+    comply_force: float = 4.0  # N of lateral force in the hole -> full lateral speed
 
 
 class ScriptedInsert:
@@ -47,6 +66,8 @@ class ScriptedInsert:
         self._center = np.zeros(2)
         self._theta = 0.0
         self._sign = 1.0
+        self._stall_t = 0.0
+        self._stall_h = 0.0
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         c = self.config
@@ -59,23 +80,47 @@ class ScriptedInsert:
             self.phase = "search"
             self._contact_h = h
             self._center = xy.copy()
+        if self.phase == "insert":
+            self._track_stall(h, fz)
+        if self.phase == "insert" and self._stall_t >= c.stall_s:
+            if h > self._contact_h - c.in_hole:  # the drop was false: search on from here
+                self.phase = "search"
+                self._contact_h = h
         if self.phase == "search":
             if h < self._contact_h - c.drop:
                 self.phase = "insert"
-                self._center = xy.copy()
+                self._stall_h, self._stall_t = h, 0.0
             else:
-                r = c.pitch * self._theta / (2 * np.pi)
-                self._theta += self._sign * c.speed * self.dt / max(r, c.pitch / 2)
-                if r > c.max_radius:
-                    self._sign = -1.0
-                elif self._theta <= 0:
-                    self._sign = 1.0
-                r = c.pitch * self._theta / (2 * np.pi)
-                target = self._center + r * np.array([np.cos(self._theta), np.sin(self._theta)])
-                # the spiral is around where contact was made, which is g's axis
-                a[0:2] = np.clip((target - xy) / 0.001, -1.0, 1.0)  # 1 mm error -> full speed
-                a[2] = -0.3 if fz < c.press_force else 0.0
+                a[0:2] = self._spiral_step(xy)
+                a[2] = self._press(fz)
         if self.phase == "insert":
-            a[0:2] = np.clip((self._center - xy) / 0.002, -1.0, 1.0)
-            a[2] = -1.0
+            # laterally compliant in the hole: move along the walls' push (an admittance), so a
+            # hole axis that is not where the drop happened cannot wedge the part
+            a[0:2] = np.clip(o[10:12] * 20.0 / c.comply_force, -1.0, 1.0)
+            a[2] = -1.0 if fz < c.press_force + 4.0 else 0.0
         return np.clip(a, -1.0, 1.0).reshape(ACTION_DIM)
+
+    # ------------------------------------------------------------------ phase helpers
+    def _press(self, fz: float) -> float:
+        """Normalized z command that holds the normal force near ``press_force``."""
+        c = self.config
+        return -0.3 if fz < c.press_force else (0.2 if fz > c.press_force + 4.0 else 0.0)
+
+    def _track_stall(self, h: float, fz: float) -> None:
+        c = self.config
+        if fz <= c.contact_force or h < self._stall_h - c.stall_progress:
+            self._stall_h, self._stall_t = h, 0.0
+        else:
+            self._stall_t += self.dt
+
+    def _spiral_step(self, xy: np.ndarray) -> np.ndarray:
+        c = self.config
+        r = c.pitch * self._theta / (2 * np.pi)
+        self._theta += self._sign * c.speed * self.dt / max(r, c.pitch / 2)
+        if r > c.max_radius:
+            self._sign = -1.0
+        elif self._theta <= 0:
+            self._sign = 1.0
+        r = c.pitch * self._theta / (2 * np.pi)
+        target = self._center + r * np.array([np.cos(self._theta), np.sin(self._theta)])
+        return np.clip((target - xy) / 0.001, -1.0, 1.0)  # 1 mm error -> full speed

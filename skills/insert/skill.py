@@ -32,7 +32,7 @@ import numpy as np
 
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
-from arch_bt.tasks.joints import joint_symmetry_order
+from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
 from skills.insert.controller import ControllerConfig, TwistController, compose_action, make_base
 from skills.insert.observation import InsertFrames, build_observation, insertion_error
 
@@ -137,7 +137,8 @@ class InsertSkill:
             self.strategy.reset()
         base = None
         if self.strategy.residual:  # a residual policy runs on top of the base it was trained on
-            base = make_base(self.strategy.base, be.control_dt * self.action_repeat)
+            base = make_base(self.strategy.base, be.control_dt * self.action_repeat,
+                             getattr(self.strategy, "base_params", None))
             base.reset()
         grasp_width = be.gripper_width()
         steps_max = int(round(params.timeout_s / be.control_dt))
@@ -222,7 +223,7 @@ class InsertSkill:
         tcp = ctx.backend.ee_pose()
         tcp_from_part = tcp.inverse() @ ctx.world.part_pose(params.part)
         tip_world = tcp @ tcp_from_part @ geom.sites["tip"]
-        rel = (goal @ geom.sites["tip"]).inverse() @ tip_world
+        rel = (goal @ joint_axis_in_part(task, params.part)).inverse() @ tip_world
         yaw = float(np.arctan2(rel.rotation[1, 0], rel.rotation[0, 0]))
         order = joint_symmetry_order(task, params.part)
         if order == 0:
@@ -230,17 +231,16 @@ class InsertSkill:
         else:
             period = 2 * np.pi / order
             turn = period * round(yaw / period)
-        tip = geom.sites["tip"]
-        goal = goal @ tip @ Pose.from_xyz_rpy((0, 0, 0), (0.0, 0.0, turn)) @ tip.inverse()
+        axis = joint_axis_in_part(task, params.part)  # the star's is not its frame origin
+        goal = goal @ axis @ Pose.from_xyz_rpy((0, 0, 0), (0.0, 0.0, turn)) @ axis.inverse()
         return replace(frames, goal=goal, tcp_from_part=tcp_from_part)
 
     def _true_error(self, ctx: SkillContext, part: str):
         """Error of the part (world model's estimate) from the goal carried by the receptacle's
         pose in the world model (ground truth with GroundTruthWorld)."""
         goal = estimated_goal(ctx, part)
-        geom = ctx.task.geometry(part)
         # Yaw counts modulo the joint's symmetry (a square foot on a round leg: any yaw).
-        return insertion_error(ctx.world.part_pose(part), goal, geom.sites["tip"],
+        return insertion_error(ctx.world.part_pose(part), goal, joint_axis_in_part(ctx.task, part),
                                joint_symmetry_order(ctx.task, part))
 
 
