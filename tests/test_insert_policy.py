@@ -97,3 +97,36 @@ def test_the_shipped_checkpoint_loads_and_acts():
     pol = InsertPolicy.load(DEFAULT_CHECKPOINT)
     a = pol.act(np.zeros(OBS_DIM))
     assert a.shape == (6,) and np.all(np.isfinite(a))
+
+
+def _tiny_model():
+    from stable_baselines3 import PPO
+
+    return PPO("MlpPolicy", _Spaces(), seed=0, n_steps=8, batch_size=8,
+               policy_kwargs=dict(net_arch=[8]), device="cpu")
+
+
+def test_a_residual_checkpoint_carries_its_base_parameters(tmp_path):
+    from dataclasses import asdict
+
+    from skills.insert.scripted import SpiralConfig
+
+    params = {**asdict(SpiralConfig()), "pitch": 0.0015}
+    path = save_policy(_tiny_model(), np.zeros(OBS_DIM), np.ones(OBS_DIM), tmp_path / "r.zip",
+                       meta={"base": "spiral", "base_params": params})
+    pol = InsertPolicy.load(path)
+    assert pol.base == "spiral" and pol.base_params["pitch"] == 0.0015
+
+
+def test_a_residual_checkpoint_without_its_base_parameters_is_refused(tmp_path):
+    path = save_policy(_tiny_model(), np.zeros(OBS_DIM), np.ones(OBS_DIM), tmp_path / "old.zip",
+                       meta={"base": "spiral"})
+    with pytest.raises(PolicyLoadError, match="old.zip.*without its base_params"):
+        InsertPolicy.load(path)
+
+
+def test_unknown_base_parameters_name_the_file_and_the_parameter(tmp_path):
+    path = save_policy(_tiny_model(), np.zeros(OBS_DIM), np.ones(OBS_DIM), tmp_path / "odd.zip",
+                       meta={"base": "spiral", "base_params": {"pitchh": 0.001}})
+    with pytest.raises(PolicyLoadError, match="odd.zip.*pitchh"):
+        InsertPolicy.load(path)

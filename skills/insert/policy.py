@@ -54,6 +54,7 @@ class InsertPolicy:
     meta: dict
     residual: bool = True  # its output is added to the base controller's action
     base: str = "servo"  # which base (skills.insert.controller.make_base)
+    base_params: dict | None = None  # its parameters, as trained
 
     @staticmethod
     def load(path: str | Path) -> "InsertPolicy":
@@ -88,7 +89,18 @@ class InsertPolicy:
             raise PolicyLoadError(f"{path}: policy spaces {shape}->{model.action_space.shape}, "
                                   f"expected ({OBS_DIM},)->(6,)")
         meta = dict(norm.get("meta", {}))
-        return InsertPolicy(path, model, mean, np.sqrt(var + EPS), meta, base=str(meta.get("base", "servo")))
+        base = str(meta.get("base", "servo"))
+        if base != "servo" and not isinstance(meta.get("base_params"), dict):
+            raise PolicyLoadError(f"{path}: residual policy on base {base!r} without its base_params "
+                                  f"(re-train it: the base's defaults may have changed since)")
+        try:
+            from skills.insert.controller import make_base
+
+            make_base(base, 0.016, meta.get("base_params"))
+        except ValueError as e:
+            raise PolicyLoadError(f"{path}: {e}") from None
+        return InsertPolicy(path, model, mean, np.sqrt(var + EPS), meta, base=base,
+                            base_params=meta.get("base_params"))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         return np.clip((np.asarray(obs, float) - self.mean) / self.std, -CLIP_OBS, CLIP_OBS).astype(np.float32)

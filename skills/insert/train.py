@@ -60,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-episodes", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--base", default="spiral", choices=["spiral", "servo"], help="base controller of the residual")
+    ap.add_argument("--lr", type=float, default=1e-4, help="PPO learning rate")
+    ap.add_argument("--log-std-init", type=float, default=-2.5,
+                    help="initial log std of the residual (small: start close to the base)")
+    ap.add_argument("--n-steps", type=int, default=512, help="rollout length per env per update")
     ap.add_argument("--no-progress-bar", dest="progress_bar", action="store_false")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
@@ -69,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
+    from skills.insert.controller import base_params
     from skills.insert.env import InsertEnvConfig, make_env
     from skills.insert.policy import InsertPolicy, save_policy
 
@@ -83,9 +88,9 @@ def main(argv: list[str] | None = None) -> int:
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=0.99)
     venv.seed(args.seed)
     model = PPO(
-        "MlpPolicy", venv, seed=args.seed, n_steps=256, batch_size=256, n_epochs=5,
-        learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
-        max_grad_norm=0.5, policy_kwargs=dict(net_arch=[64, 64], log_std_init=-1.5),
+        "MlpPolicy", venv, seed=args.seed, n_steps=args.n_steps, batch_size=256, n_epochs=5,
+        learning_rate=args.lr, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
+        max_grad_norm=0.5, policy_kwargs=dict(net_arch=[64, 64], log_std_init=args.log_std_init),
         tensorboard_log=str(run_dir), verbose=0, device="cpu",
     )
     eval_seeds = list(range(10_000, 10_000 + args.eval_episodes))
@@ -94,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
 
     def export(path: Path, extra: dict) -> None:
-        save_policy(model, venv.obs_rms.mean, venv.obs_rms.var, path, meta={**extra, "base": cfg.base})
+        save_policy(model, venv.obs_rms.mean, venv.obs_rms.var, path, meta={**extra, "base": cfg.base,
+                                                                        "base_params": base_params(cfg.base)})
 
     class Progress(BaseCallback):
         """Progress line, periodic evaluation (learning curve) and checkpoints."""
@@ -127,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
             res = evaluate(None, cfg, eval_seeds, pol.act)
             res.update(steps=n, wall_s=round(time.perf_counter() - t0, 1))
             curve.append(res)
-            self.logger.record("eval/success_rate", res["success_rate"])
+            if n > 0:  # before learn() the model has no logger yet
+                self.logger.record("eval/success_rate", res["success_rate"])
             log.info("eval at %d steps: %.0f%% inserted (%s)", n, 100 * res["success_rate"], res["failures"])
             if res["success_rate"] >= best["success_rate"]:
                 best.clear()
@@ -143,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             "finished": final, "wall_time_s": round(time.perf_counter() - t0, 1),
             "envs": args.envs, "policy_rate_hz": 125.0 / cfg.action_repeat,
             "env_config": json.loads(json.dumps(asdict(cfg))),
+            "base_params": base_params(cfg.base),
             "selected": {"steps": best.get("steps"), "success_rate": best.get("success_rate"),
                          "eval_seeds": [eval_seeds[0], eval_seeds[-1]],
                          "note": "the shipped zip is the evaluation-best checkpoint"},
@@ -151,7 +159,10 @@ def main(argv: list[str] | None = None) -> int:
         (out_dir / f"{args.name}.json").write_text(json.dumps(sidecar, indent=1))
 
     Progress._after_eval = staticmethod(lambda: write_sidecar(False))
-    model.learn(total_timesteps=args.steps, callback=Progress(), tb_log_name="ppo",
+    progress = Progress()
+    progress.init_callback(model)
+    progress._evaluate(0)  # the curve starts where the residual does: (almost) the base alone
+    model.learn(total_timesteps=args.steps, callback=progress, tb_log_name="ppo",
                 progress_bar=args.progress_bar)
     cb_final = Progress()
     cb_final.init_callback(model)
