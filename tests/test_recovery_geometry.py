@@ -46,12 +46,18 @@ def _rest_poses(task):
     return {n: task.world_pose(n) for n in task.parts}
 
 
-def test_the_collision_model_follows_a_part_that_turned_in_the_hand(beam):
-    mo = MotionServices.build(beam)
+def _holding_leg(task):
+    """Motion services that have attached leg_1, held 3 cm below a downward TCP."""
+    mo = MotionServices.build(task)
     tcp = Pose((0.5, 0.0, 0.3), tuple(rpy_to_quat(math.pi, 0.0, 0.0).tolist()))
     held = tcp @ Pose((0.0, 0.0, 0.03))
-    world = _World({**_rest_poses(beam), "leg_1": held}, held="leg_1")
+    world = _World({**_rest_poses(task), "leg_1": held}, held="leg_1")
     mo.sync(world, _Hand(tcp))
+    return mo, world, tcp, held
+
+
+def test_the_collision_model_follows_a_part_that_turned_in_the_hand(beam):
+    mo, world, tcp, held = _holding_leg(beam)
     first = mo.tcp_from_held
     tilted = held @ Pose((0.0, 0.0, 0.0), tuple(rpy_to_quat(math.radians(6.0), 0.0, 0.0).tolist()))
     world.poses["leg_1"] = tilted
@@ -62,11 +68,7 @@ def test_the_collision_model_follows_a_part_that_turned_in_the_hand(beam):
 
 
 def test_the_collision_model_keeps_a_grasp_that_only_jitters(beam):
-    mo = MotionServices.build(beam)
-    tcp = Pose((0.5, 0.0, 0.3), tuple(rpy_to_quat(math.pi, 0.0, 0.0).tolist()))
-    held = tcp @ Pose((0.0, 0.0, 0.03))
-    world = _World({**_rest_poses(beam), "leg_1": held}, held="leg_1")
-    mo.sync(world, _Hand(tcp))
+    mo, world, tcp, held = _holding_leg(beam)
     first = mo.tcp_from_held
     world.poses["leg_1"] = held @ Pose((0.0002, 0.0, 0.0))
     mo.sync(world, _Hand(tcp))
