@@ -40,6 +40,12 @@ class WorldModel(Protocol):
     def refresh(self, names: list[str] | None = None) -> None:
         """Re-estimate (perception) or re-read (ground truth) the given parts, or all."""
 
+    def seen(self, name: str) -> bool:
+        """Whether the last refresh observed ``name`` (a camera may not see a part in the hand)."""
+
+    def grasped(self, name: str, tcp_from_part: Pose) -> None:
+        """Book ``name`` as held with this grasp (its pose follows the hand from now on)."""
+
 
 class GroundTruthWorld:
     """Poses read from the simulator: for oracles and for suites that say perception is off."""
@@ -55,3 +61,9 @@ class GroundTruthWorld:
 
     def refresh(self, names: list[str] | None = None) -> None:
         return None  # always current
+
+    def seen(self, name: str) -> bool:
+        return True
+
+    def grasped(self, name: str, tcp_from_part: Pose) -> None:
+        self.state.held = name

@@ -2,7 +2,8 @@
 
 Poses are estimated from one camera frame at construction and again on request:
 ``refresh(names)`` after a failed grasp or when a part has moved (re-estimation relaxes the
-paper's fixed-base assumption). Fixed parts (the board, a base, the fixture) are where the task
+paper's fixed-base assumption). A part that is not seen in a new frame (occluded by the hand or
+the arm) keeps its last estimate; only a part never seen has no pose. Fixed parts (the board, a base, the fixture) are where the task
 file puts them (the paper's assumption 2). Ground truth is read only by :meth:`score`.
 
 A part in the hand is tracked by kinematics, as a robot does: when it becomes held, its pose in
@@ -54,6 +55,7 @@ class PerceptionWorld:
         self._estimates: dict[str, PoseEstimate] = {}
         self._tcp_from_held: Pose | None = None  # grasp of the held part, from perception
         self._placed: dict[str, Pose] = {}  # released parts: where the hand left them
+        self._seen: set[str] = set()  # parts the last refresh observed
         self.refresh()
 
     def _held_changed(self, old: str | None, new: str | None) -> None:
@@ -81,11 +83,32 @@ class PerceptionWorld:
                                    f"{sorted(self.estimator.models)}")
         obs = self.sensor.capture(self._backend)
         for n in todo:
+            e = self.estimator.estimate(obs, n)
+            if e.pose is not None and not e.poor:
+                self._seen.add(n)
+            else:
+                self._seen.discard(n)
+            last = self._estimates.get(n)
+            if e.pose is None and (n in self._placed or (last is not None and last.pose is not None)):
+                # Not seen this time (the hand over it while grasping, an arm in the view):
+                # keep what was known, as a tracker holds its last pose under occlusion.
+                log.warning("perception: %s not seen (%s); keeping its last estimate", n,
+                            ", ".join(e.reasons))
+                continue
             self._placed.pop(n, None)
-            self._estimates[n] = self.estimator.estimate(obs, n)
-            e = self._estimates[n]
+            self._estimates[n] = e
             if e.poor:
                 log.warning("perception: %s is a poor estimate (%s)", n, ", ".join(e.reasons))
+
+    def seen(self, name: str) -> bool:
+        """Whether the last refresh of ``name`` gave a usable (seen, not poor) estimate."""
+        return name in self._seen
+
+    def grasped(self, name: str, tcp_from_part: Pose) -> None:
+        """Book ``name`` held with a grasp measured by the skill (when the camera could not see
+        the part in the hand, GRASP takes it from the estimate before closing the fingers)."""
+        self.state.held = name
+        self._tcp_from_held = tcp_from_part
 
     def estimate(self, name: str) -> PoseEstimate:
         """The latest estimate with its confidence and ``poor`` flag."""

@@ -285,15 +285,30 @@ class Grasp:
             yield from wait(10)
             ctx.world.refresh([params.part])
             tcp1 = be.ee_pose()
-            pose1 = ctx.world.part_pose(params.part)
-            rose = pose1.p[2] - z0
-            drift = (tcp1.inverse() @ pose1).distance_to(in_hand0)[0]
-            if rose < (tcp1.p[2] - tcp0.p[2]) - params.slip_tol or drift > params.slip_tol:
-                return SkillResult.failure("grasp_slip", f"part rose {rose * 1000:.1f} mm with the hand "
-                                           f"({(tcp1.p[2] - tcp0.p[2]) * 1000:.1f} mm), moved "
-                                           f"{drift * 1000:.1f} mm in the hand", rose=rose, drift=drift)
-            ctx.world.state.held = params.part
-            mo.attach(params.part, tcp1.inverse() @ pose1)
+            if ctx.world.seen(params.part) and ctx.world.source == "ground_truth":
+                pose1 = ctx.world.part_pose(params.part)
+                rose = pose1.p[2] - z0
+                drift = (tcp1.inverse() @ pose1).distance_to(in_hand0)[0]
+                if rose < (tcp1.p[2] - tcp0.p[2]) - params.slip_tol or drift > params.slip_tol:
+                    return SkillResult.failure("grasp_slip", f"part rose {rose * 1000:.1f} mm with the hand "
+                                               f"({(tcp1.p[2] - tcp0.p[2]) * 1000:.1f} mm), moved "
+                                               f"{drift * 1000:.1f} mm in the hand", rose=rose, drift=drift)
+                tcp_from_part = tcp1.inverse() @ pose1
+            else:
+                # Perceived poses of a part in the hand are poor (the fingers hide it; measured
+                # 5-12 mm off for Beam legs, unflagged) or missing: the fingers are the sensor,
+                # vision only says whether the part stayed behind, and the grasp is the one
+                # seen before the hand covered the part.
+                width = be.gripper_width()
+                stayed = ctx.world.seen(params.part) and \
+                    ctx.world.part_pose(params.part).p[2] - z0 < 0.5 * (tcp1.p[2] - tcp0.p[2])
+                if stayed or abs(width - plan.width) > params.width_tol:
+                    return SkillResult.failure("grasp_slip", f"{params.part} seen where it was, or the "
+                                               f"fingers at {width * 1000:.1f} mm (span "
+                                               f"{plan.width * 1000:.1f} mm)", width=width)
+                tcp_from_part = in_hand0
+            ctx.world.grasped(params.part, tcp_from_part)
+            mo.attach(params.part, tcp_from_part)
             post = self.postconditions(ctx, params)
             if post:
                 return SkillResult.from_violations(post)

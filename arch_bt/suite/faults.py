@@ -212,6 +212,12 @@ class NoisyWorld:
             self._offsets.pop(n, None)
         self._inner.refresh(names)
 
+    def seen(self, name: str) -> bool:
+        return self._inner.seen(name)
+
+    def grasped(self, name: str, tcp_from_part: Pose) -> None:
+        self._inner.grasped(name, tcp_from_part)
+
     def notify(self, kind: str, data: dict[str, Any]) -> None:
         skill, part = data.get("skill"), (data.get("params") or {}).get("part")
         if skill != "INSERT" or part is None:

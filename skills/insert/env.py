@@ -345,6 +345,12 @@ class EnvWorld:
     def refresh(self, names=None) -> None:
         return None
 
+    def seen(self, name: str) -> bool:
+        return True
+
+    def grasped(self, name: str, tcp_from_part: Pose) -> None:
+        self.state.held = name
+
 
 def make_env(config: InsertEnvConfig | None = None, seed: int | None = None):
     """Factory for vector envs (one PyBullet client each)."""
