@@ -3,7 +3,8 @@
 Poses are estimated from one camera frame at construction and again on request:
 ``refresh(names)`` after a failed grasp or when a part has moved (re-estimation relaxes the
 paper's fixed-base assumption). A part that is not seen in a new frame (occluded by the hand or
-the arm) keeps its last estimate; only a part never seen has no pose. Fixed parts (the board, a base, the fixture) are where the task
+the arm) keeps its last estimate; only a part never seen has no pose. Fixed parts (the board, a
+base, the fixture) are where the task
 file puts them (the paper's assumption 2). Ground truth is read only by :meth:`score`.
 
 A part in the hand is tracked by kinematics, as a robot does: when it becomes held, its pose in

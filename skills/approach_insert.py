@@ -17,13 +17,12 @@ during the insertion on some FMB and Stool grasps (``no_ik`` mid-insertion).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import numpy as np
 
-from dataclasses import replace
-
-from arch_bt.geometry import Pose, rpy_to_quat
+from arch_bt.geometry import Pose
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
 from skills.cartesian import linear
@@ -52,7 +51,7 @@ def symmetric_goals(goal: Pose, axis: Pose, order: int, part_yaw_in_goal: float 
     yaws = [base + k * period for k in range(n)]
     wrap = lambda a: (a + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
     yaws.sort(key=lambda a: abs(wrap(a - part_yaw_in_goal)))
-    return [goal @ axis @ Pose((0.0, 0.0, 0.0), tuple(rpy_to_quat(0.0, 0.0, float(a)).tolist())) @ axis.inverse()
+    return [goal @ axis @ Pose.from_xyz_rpy((0.0, 0.0, 0.0), (0.0, 0.0, float(a))) @ axis.inverse()
             for a in yaws]
 
 
@@ -125,28 +124,31 @@ class ApproachAndInsert:
         gets there), plus a collision-free, reachable pre-insert pose. A lost grip is not a
         precondition: ``execute`` notices it and books the hand empty, so that the arbiter can
         choose a regrasp."""
+        return self._prepare(ctx, params)[1]
+
+    def _prepare(self, ctx: Any, params: InsertParams) -> tuple[InsertParams, list[Violation]]:
+        """The preconditions, and ``params`` with the goal this attempt takes."""
         if self._lost_grip(ctx, params):
-            return []
+            return params, []
         out = [v for v in self.insert.preconditions(ctx, params) if v.reason != "not_at_pre_insert"]
         if out:
-            return out
+            return params, out
         mo = services_of(ctx)
         if mo is None:
-            return missing_services()
+            return params, missing_services()
         mo.sync(ctx.world, ctx.backend)
         params = replace(params, goal=self.choose_goal(ctx, params))
         ans = mo.ik(ctx.backend, self.pre_insert_tcp(ctx, params))
-        return [] if ans.ok else [Violation(ans.reason, f"pre-insert pose: {ans.message}")]
+        return params, [] if ans.ok else [Violation(ans.reason, f"pre-insert pose: {ans.message}")]
 
     def execute(self, ctx: Any, params: InsertParams) -> SkillRun:
         be = ctx.backend
         if self._lost_grip(ctx, params):
             return self._slipped(ctx, params)
         if [v for v in self.insert.preconditions(ctx, params) if v.reason == "not_at_pre_insert"]:
-            violations = self.preconditions(ctx, params)
+            params, violations = self._prepare(ctx, params)
             if violations:
                 return SkillResult.from_violations(violations)
-            params = replace(params, goal=self.choose_goal(ctx, params))
             target = self.pre_insert_tcp(ctx, params)
             if self._near_axis(be.ee_pose(), target):
                 # Still at the hole (a previous attempt failed there): back out along the axis;
