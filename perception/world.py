@@ -4,13 +4,13 @@ Poses are estimated from one camera frame at construction and again on request:
 ``refresh(names)`` after a failed grasp or when a part has moved (re-estimation relaxes the
 paper's fixed-base assumption). A part that is not seen in a new frame (occluded by the hand or
 the arm) keeps its last estimate; only a part never seen has no pose. Fixed parts (the board, a
-base, the fixture) are where the task
-file puts them (the paper's assumption 2). Ground truth is read only by :meth:`score`.
+base, the fixture) are where the task file puts them (the paper's assumption 2). Ground truth is
+read only by :meth:`score`.
 
-A part in the hand is tracked by kinematics, as a robot does: when it becomes held, its pose in
-the TCP frame is taken from the latest estimate (GRASP re-estimates right after lifting), and
-from then on its pose is the end effector's pose composed with that grasp. When it is released,
-it stays where the hand left it until it is re-estimated.
+A part in the hand is tracked by kinematics, as a robot does: GRASP books its grasp with
+:meth:`grasped` (the estimate taken as the fingers closed, or the last one if the hand hid the
+part; estimates of a part lifted in the fingers are poor), and from then on its pose is the end effector's pose composed with that
+grasp. When it is released, it stays where the hand left it until it is re-estimated.
 """
 
 from __future__ import annotations
@@ -106,8 +106,7 @@ class PerceptionWorld:
         return name in self._seen
 
     def grasped(self, name: str, tcp_from_part: Pose) -> None:
-        """Book ``name`` held with a grasp measured by the skill (when the camera could not see
-        the part in the hand, GRASP takes it from the estimate before closing the fingers)."""
+        """Book ``name`` held with the grasp GRASP measured (see the module docstring)."""
         self.state.held = name
         self._tcp_from_held = tcp_from_part
 
