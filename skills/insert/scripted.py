@@ -8,10 +8,12 @@ policy, so the comparison is about the strategy only. Phases:
    pressing lightly and move the tip along an Archimedean spiral about g's axis in g's xy plane
    (pitch ``pitch`` per turn, ``speed`` along the path, out to ``max_radius``, then back in);
 3. *insert*: when the tip has dropped ``drop`` below the height where contact was made, the
-   part is in the hole: hold the lateral position and go straight down. A drop can be false
-   (the part slides up in the friction grasp, or a corner catches the rim): if the tip stops
-   going down under force for ``stall_s`` while still above g's bottom, the search resumes
-   where it left off, with the contact height re-measured.
+   part is in the hole: go straight down, laterally compliant (the tip moves along the walls'
+   push, ``comply_force`` for full speed) so that a hole axis off the drop point cannot wedge
+   it. A drop can be false (the part slides up in the friction grasp, or a corner catches the
+   rim): if the tip stops going down under force for ``stall_s`` while less than ``in_hole``
+   below the contact height, the search resumes where it left off, with the contact height
+   re-measured.
 
 The normal force is regulated around ``press_force`` (less friction drag on the spiral, less
 grasp slip).
