@@ -31,6 +31,24 @@ root:
 """
 
 
+NESTED = """
+root:
+  sequence:
+    name: assembly
+    memory: true
+    children:
+      - arbiter:
+          name: assemble
+          args: {part: pending_parts}
+          until: {condition: {check: all_done}}
+          max_decisions: 40
+          max_failures: 3
+          options:
+            - primitive: {skill: GRASP, params: {part: "{part}"}}
+            - primitive: {skill: INSERT, params: {part: "{part}"}}
+"""
+
+
 def run(tmp_path, policy_factory, body=FLAT, jams=None, misses=None):
     eng, _ = fake_engine(jams, misses)
     tree = eng.build(eng.load(write_tree(tmp_path, HEAD + textwrap.dedent(body))))
@@ -100,6 +118,21 @@ def test_a_policy_that_gives_up_fails_the_arbiter_with_its_reason(tmp_path):
     res, trace, _ = run(tmp_path, lambda ctx: Quitter())
     assert not res.ok and "policy_gave_up: bored" in res.reason
     assert trace.of_type("decision")[0]["choice"] is None
+
+
+def test_a_give_up_after_a_failed_option_is_the_episode_reason_not_that_failure(tmp_path):
+    class GiveUpAfterJam(Recovering):
+        name = "give_up_after_jam"
+
+        def decide(self, obs, options, history):
+            if obs.trigger == "after_failure":
+                return Decision.give_up("nothing left to try")
+            return super().decide(obs, options, history)
+
+    res, trace, _ = run(tmp_path, lambda ctx: GiveUpAfterJam(), body=NESTED, jams={"leg_1": 1})
+    assert not res.ok
+    assert "policy_gave_up: nothing left to try" in res.reason
+    assert "jam" not in res.reason
 
 
 def test_an_invalid_choice_is_refused(tmp_path):

@@ -16,7 +16,7 @@ from typing import Any
 
 from py_trees import common
 
-from arch_bt.engine.arbiter import ArbiterPolicy
+from arch_bt.engine.arbiter import Arbiter, ArbiterPolicy
 from arch_bt.engine.build import EngineTree
 from arch_bt.engine.context import EngineContext
 from arch_bt.engine.trace import TRACE_SCHEMA, TraceWriter, code_version
@@ -170,4 +170,8 @@ def _deepest_failure(tree: EngineTree) -> str:
         if not failed:
             return msg
         cur = getattr(node, "current_child", None)
+        if cur is None and isinstance(node, Arbiter):
+            # the arbiter failed on its own account (its policy gave up, or a budget ran out):
+            # options still FAILED from earlier attempts are not why
+            return msg
         node = cur if cur in failed else failed[-1]
