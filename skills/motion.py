@@ -36,7 +36,7 @@ from skills.cartesian import ForceGuard, MoveOutcome, MoveResult, hold_position,
 from skills.collision import CollisionWorld
 from skills.kinematics import RobotModel
 from skills.planning import JointPlanner, PlannerConfig, PlanStatus, densify
-from skills.timing import TrackingMonitor, Trajectory, time_optimal
+from skills.timing import TimingError, TrackingMonitor, Trajectory, time_optimal
 
 log = logging.getLogger(__name__)
 
@@ -260,11 +260,15 @@ def plan_and_execute(ctx, goals: tuple[np.ndarray, ...], algorithm: str | None =
             if res.reason == "collision":  # the start or every goal collides: no query helps
                 return failure
             continue
-        traj = mo.time_path(res.path, be.control_dt)
-        bad = mo.trajectory_is_valid(traj)
-        if bad >= 0:
-            traj = mo.time_path(densify(res.path, mo.planner.config.check_step), be.control_dt)
+        try:
+            traj = mo.time_path(res.path, be.control_dt)
             bad = mo.trajectory_is_valid(traj)
+            if bad >= 0:
+                traj = mo.time_path(densify(res.path, mo.planner.config.check_step), be.control_dt)
+                bad = mo.trajectory_is_valid(traj)
+        except TimingError as e:  # an expected failure of this motion, not of the episode
+            failure = SkillResult.failure("no_plan", f"timing: {e}", queries=attempt + 1)
+            continue
         if bad >= 0:
             failure = SkillResult.failure("no_plan", f"timed trajectory collides at sample {bad} "
                                           f"(also re-timed densely)", queries=attempt + 1)

@@ -3,9 +3,16 @@
 The TCP target is ``p_p @ tcp_from_part^-1`` with the in-hand transform measured when the part
 was grasped (``MotionServices.tcp_from_held``). Sequence: planned MOVE to ``approach`` above the
 target, straight-line descent under a force guard (it stops on contact, at most ``press`` below
-the target), open, straight-line retreat. Preconditions: the gripper holds ``o``; the target is
-collision-free (the held part ``clearance`` above it does not intersect anything) and reachable.
+the target), open, straight-line retreat (back along the approach axis, then up when the hand
+was not pointing down). Preconditions: the gripper holds ``o``; the target is collision-free
+(the held part ``clearance`` above it does not intersect anything) and reachable.
 Postcondition: the part rests at ``p_p`` within ``tol_pos`` / ``tol_rot``.
+
+Without a pose (``pose: None``, what a tree gives when it offers PLACE as a recovery) the part
+is *put down*: :mod:`skills.put_down` picks a free, reachable resting spot in the grasp region,
+standing the part upright when the hand can (a part picked up on its side is stood up, so that
+it can be grasped again from above). The postcondition is then looser (``put_down_tol_*``: the
+spot is not an assembly goal).
 """
 
 from __future__ import annotations
@@ -14,10 +21,14 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
+
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillResult, SkillRun, Violation
+from arch_bt.spawn import footprint
 from skills.cartesian import ForceGuard, MoveOutcome
 from skills.motion import hold_position, linear, missing_services, plan_and_execute, services_of, wait
+from skills.put_down import PutDownConfig, candidates, choose_put_down
 
 
 def _raised(pose: Pose, dz: float) -> Pose:
@@ -30,15 +41,22 @@ class Place:
     @dataclass(frozen=True)
     class Params:
         part: str
-        pose: Pose  # where the part should end (part frame, world)
+        pose: Pose | None = None  # where the part should end (part frame, world); None: put down
         approach: float = 0.06  # m above the target for the planned move
         clearance: float = 0.003  # m: the target is checked this far above the support
         press: float = 0.01  # m: the descent may continue this far below the target
         speed: float = 0.03  # m/s descent
         tol_pos: float = 0.005
         tol_rot_deg: float = 5.0
+        put_down_tol_pos: float = 0.02  # a put-down part may settle this far from its spot
+        put_down_tol_rot_deg: float = 15.0
 
     Params: ClassVar[type]
+    put_down: ClassVar[PutDownConfig] = PutDownConfig()
+
+    def __init__(self) -> None:
+        self._memo: dict[tuple, tuple] = {}  # put-down search, per world state (see _put_down)
+        self._spot: dict[str, Pose] = {}  # part -> where the last put-down of it aimed
 
     def _targets(self, ctx, params):
         mo = services_of(ctx)
@@ -47,21 +65,66 @@ class Place:
         if ctx.world.state.held != params.part:
             return None, [Violation("not_holding", f"the gripper holds {ctx.world.state.held!r}, "
                                     f"not {params.part!r}")]
-        if not isinstance(params.pose, Pose):
-            return None, [Violation("precondition", "PLACE pose must be a Pose")]
+        if params.pose is not None and not isinstance(params.pose, Pose):
+            return None, [Violation("precondition", "PLACE pose must be a Pose (or none: put down)")]
         mo.sync(ctx.world, ctx.backend)
+        if params.pose is None:
+            return self._put_down(ctx, mo, params)
         missing = [d for d in ctx.task.prerequisites(params.part) if d not in ctx.world.state.done]
         if missing and params.part in ctx.task.movable_parts and _is_goal(ctx, params):
             return None, [Violation("dependencies", f"{params.part!r} needs {', '.join(missing)} first")]
-        tcp = params.pose @ mo.tcp_from_held.inverse()
+        reached = self._reach(ctx, mo, params.pose, params)
+        if isinstance(reached, Violation):
+            return None, [reached]
+        return (params.pose, *reached), []
+
+    def _reach(self, ctx, mo, pose: Pose, params) -> "tuple[Pose, np.ndarray] | Violation":
+        """(TCP target, arm configuration above it), or why the arm cannot put the part there."""
+        tcp = pose @ mo.tcp_from_held.inverse()
         above = _raised(tcp, params.approach)
         a = mo.ik(ctx.backend, above)
         if not a.ok:
-            return None, [Violation(a.reason, f"above the place pose: {a.message}")]
+            return Violation(a.reason, f"above the place pose: {a.message}")
         t = mo.ik(ctx.backend, _raised(tcp, params.clearance), seed=a.solutions[0])
         if not t.ok:
-            return None, [Violation(t.reason, f"place pose: {t.message}")]
-        return (tcp, a.solutions[0]), []
+            return Violation(t.reason, f"place pose: {t.message}")
+        return tcp, a.solutions[0]
+
+    def _put_down(self, ctx, mo, params):
+        """A free, reachable resting spot (see :mod:`skills.put_down`). Preconditions run at
+        every decision while the part is held, so the search is remembered for the world state
+        it was made in (part poses, in-hand transform and arm configuration, to 1 mm / 0.01)."""
+        world, task, be = ctx.world, ctx.task, ctx.backend
+        others = [n for n in task.movable_parts if n != params.part]
+        poses = {n: world.part_pose(n) for n in others}
+        key = (params.part, _key(mo.tcp_from_held), tuple(_key(poses[n]) for n in others),
+               tuple(np.round(be.joint_positions(), 2).tolist()), params.approach,
+               params.clearance)
+        if key not in self._memo:
+            obstacles = [footprint(_vertices(task, n), poses[n]) for n in others]
+            obstacles += [footprint(_vertices(task, n), task.fixed_pose(n))
+                          for n in task.fixed_parts]
+            region = task.workcell.grasp_region
+            reached: dict[int, tuple] = {}
+
+            def reachable(pose: Pose) -> str:
+                r = self._reach(ctx, mo, pose, params)
+                if isinstance(r, Violation):
+                    return r.reason
+                reached[id(pose)] = r
+                return ""
+
+            cands = candidates(_vertices(task, params.part), world.part_pose(params.part),
+                               be.ee_pose(), mo.tcp_from_held, region.lo, region.hi, obstacles,
+                               self.put_down)
+            found, why = choose_put_down(cands, reachable, self.put_down)
+            if found is None:
+                self._memo[key] = (None, [Violation("no_put_down", f"put down {params.part}: {why}")])
+            else:
+                self._memo[key] = ((found.pose, *reached[id(found.pose)]), [])
+            if len(self._memo) > 16:
+                self._memo.pop(next(iter(self._memo)))
+        return self._memo[key]
 
     def preconditions(self, ctx, params) -> list[Violation]:
         return self._targets(ctx, params)[1]
@@ -70,7 +133,9 @@ class Place:
         targets, violations = self._targets(ctx, params)
         if violations:
             return SkillResult.from_violations(violations)
-        tcp, q_above = targets
+        pose, tcp, q_above = targets
+        if params.pose is None:  # put down: the spot chosen now, checked loosely afterwards
+            self._spot[params.part] = pose
         be, mo = ctx.backend, ctx.motion
         g = ctx.task.workcell.gripper
         try:
@@ -89,8 +154,11 @@ class Place:
             ctx.world.state.held = None
             ctx.world.refresh([params.part])
             mo.detach(ctx.world.part_pose(params.part))
-            up = _raised(be.ee_pose(), params.approach)
-            yield from linear(be, up, speed=0.08)
+            ee = be.ee_pose()
+            back = Pose(tuple((ee.p - ee.rotation[:, 2] * params.approach).tolist()), ee.orientation)
+            yield from linear(be, back, speed=0.08)
+            if ee.rotation[2, 2] > -0.9:  # the hand was not pointing down: also clear upwards
+                yield from linear(be, _raised(be.ee_pose(), params.approach), speed=0.08)
             yield from wait(20)
             post = self.postconditions(ctx, params)
             if post:
@@ -100,15 +168,29 @@ class Place:
             hold_position(be)
 
     def postconditions(self, ctx, params) -> list[Violation]:
+        target, tol_pos, tol_rot = params.pose, params.tol_pos, params.tol_rot_deg
+        if target is None:
+            target = self._spot.get(params.part)
+            if target is None:
+                return [Violation("place_error", f"{params.part!r} was never put down")]
+            tol_pos, tol_rot = params.put_down_tol_pos, params.put_down_tol_rot_deg
         ctx.world.refresh([params.part])
         pose = ctx.world.part_pose(params.part)
-        dt, dr = pose.distance_to(params.pose)
-        if dt > params.tol_pos or dr > math.radians(params.tol_rot_deg):
+        dt, dr = pose.distance_to(target)
+        if dt > tol_pos or dr > math.radians(tol_rot):
             return [Violation("place_error", f"part rests {dt * 1000:.1f} mm / {math.degrees(dr):.1f} deg "
                               "from the place pose")]
         if ctx.world.state.held == params.part:
             return [Violation("not_released", f"{params.part!r} is still held")]
         return []
+
+
+def _key(pose: Pose) -> tuple:
+    return tuple(np.round(pose.p, 3).tolist()) + tuple(np.round(pose.q, 2).tolist())
+
+
+def _vertices(task, name: str) -> np.ndarray:
+    return np.asarray(task.geometry(name).visual_mesh().vertices)
 
 
 def _is_goal(ctx, params) -> bool:

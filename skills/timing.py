@@ -105,7 +105,12 @@ def time_optimal(path: np.ndarray, vmax, amax, dt: float, gridpoints: int | None
                        solver_wrapper="seidel", parametrizer="ParametrizeConstAccel")
     traj = inst.compute_trajectory(0, 0)
     if traj is None:
-        raise TimingError("TOPP-RA found no parametrisation (infeasible limits?)")
+        # Seen on paths a fraction of a milliradian long (a planner's start and goal almost
+        # equal): the spline's parametrisation degenerates. The synchronised trapezoid through
+        # the same waypoints always exists and respects the limits (it rests at each waypoint).
+        log.info("timing: TOPP-RA found no parametrisation for a %d-point path %.2g rad long; "
+                 "using the trapezoidal profile", len(path), float(np.sum(seg)))
+        return trapezoidal(path, vmax, amax, dt)[1]
     T = float(traj.duration)
     scale = 1.0
     for _ in range(8):  # converges in one or two rounds

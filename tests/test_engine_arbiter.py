@@ -12,7 +12,7 @@ from arch_bt.engine import (TREE_SCHEMA, Decision, KeyboardPolicy, OraclePolicy,
                             RandomPolicy, ScriptedPolicy, TraceWriter, make_policy, read_trace,
                             run_episode)
 from tests.conftest import REPO
-from tests.test_engine_fakes import fake_context, fake_engine, write_tree
+from tests.test_engine_fakes import FakePlace, fake_context, fake_engine, write_tree
 
 HEAD = f"schema: {TREE_SCHEMA}\ntask: {REPO}/tasks/beam.yaml\n"
 
@@ -173,25 +173,7 @@ def test_oracle_puts_down_and_regrasps_after_repeated_insert_failures(tmp_path):
                         "      - primitive: {skill: PLACE, params: {part: \"{part}\"}}\n"
                         "      - primitive: {skill: WIGGLE")
     eng, _ = fake_engine({"leg_1": 2})
-
-    class Place:
-        name = "PLACE"
-        Params = eng.skills.get("GRASP").Params
-
-        def preconditions(self, ctx, p):
-            return [] if ctx.world.state.held == p.part else []
-
-        def execute(self, ctx, p):
-            yield
-            ctx.world.state.held = None
-            ctx.backend.held = None
-            from arch_bt.skill import SkillResult
-            return SkillResult.success()
-
-        def postconditions(self, ctx, p):
-            return []
-
-    eng.skills.register(Place())
+    eng.skills.register(FakePlace())
     tree = eng.build(eng.load(write_tree(tmp_path, HEAD + textwrap.dedent(body))))
     ctx = fake_context()
     out = io.StringIO()

@@ -180,6 +180,34 @@ class FakeInsert:
         return []
 
 
+@dataclass(frozen=True)
+class PlaceParams:
+    part: str
+    pose: Pose | None = None  # None: put down anywhere free (as the real PLACE)
+
+
+class FakePlace:
+    """Lets go of the held part where it is (two steps)."""
+
+    name = "PLACE"
+    Params = PlaceParams
+
+    def preconditions(self, ctx, params):
+        if ctx.world.state.held != params.part:
+            return [Violation("not_holding", f"not holding {params.part}")]
+        return []
+
+    def execute(self, ctx, params):
+        yield
+        yield
+        ctx.world.state.held = None
+        ctx.backend.held = None
+        return SkillResult.success()
+
+    def postconditions(self, ctx, params):
+        return []
+
+
 class Wiggle:
     """A 'recovery' primitive: two steps, always succeeds."""
 

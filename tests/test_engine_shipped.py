@@ -20,7 +20,7 @@ from arch_bt.skill import SkillResult, Violation
 from arch_bt.tasks import load_task
 from arch_bt.world import GroundTruthWorld
 from tests.conftest import REPO
-from tests.test_engine_fakes import FakeBackend, FakeGrasp, FakeInsert, PartParams
+from tests.test_engine_fakes import FakeBackend, FakeGrasp, FakeInsert, FakePlace, PartParams
 
 TREES = REPO / "tasks" / "trees"
 
@@ -67,7 +67,7 @@ def stand_in_engine(jams=None) -> Engine:
     from arch_bt.skill import SkillRegistry
 
     reg = SkillRegistry()
-    for s in (FakeGrasp(), FakeInsert(jams), FakeMove(), FakeReorient()):
+    for s in (FakeGrasp(), FakeInsert(jams), FakePlace(), FakeMove(), FakeReorient()):
         reg.register(s)
     return Engine(reg)
 

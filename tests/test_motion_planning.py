@@ -172,6 +172,18 @@ def test_timed_trajectories_respect_every_limit_at_every_sample(seed):
     assert tz.duration == pytest.approx(total, abs=0.008 * len(W))
 
 
+def test_a_sub_milliradian_path_that_toppra_cannot_parametrise_is_still_timed():
+    # a planner answer from a regrasp (start and goal 0.9 mrad apart): TOPP-RA returned None
+    vmax, amax = _limits()
+    path = np.array([[1.39365049, -0.80524999, -2.10738905, -2.10988331, -0.9914146, 2.30773809,
+                      -1.7336719],
+                     [1.39322997, -0.80508267, -2.10698399, -2.10998637, -0.99122958, 2.30752253,
+                      -1.73453765]])
+    traj = time_optimal(path, vmax, amax, dt=0.008)
+    assert max(traj.limit_ratios(vmax, amax)) <= 1.0 + 1e-9
+    assert np.allclose(traj.q[0], path[0]) and np.allclose(traj.q[-1], path[-1])
+
+
 def test_tracking_monitor_trips_only_on_a_sustained_deviation():
     q = np.linspace(np.zeros(7), np.ones(7) * 0.5, 50)
     traj = Trajectory(0.008, q, np.zeros_like(q), np.zeros_like(q))

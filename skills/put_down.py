@@ -1,0 +1,135 @@
+"""Where PLACE puts a held part down when it is given no pose: a free resting spot in the grasp
+region, preferably standing upright.
+
+This is the regrasp-by-placing recovery of a tree without a re-orientation fixture: a part that
+fell and was picked up on its side cannot be inserted from that grasp, but stood up on the table
+it can be grasped again from above; a part that failed to insert twice, tilted in the fingers,
+is put down and regrasped square.
+
+Candidates, best first (pure geometry, no simulator):
+
+1. orientation: ``upright`` (part +z up) before ``as_held`` (the part's present orientation);
+   each turned about the vertical in ``yaw_steps`` steps, nearest the hand's present orientation
+   first (the TCP pose follows from the in-hand transform; a TCP pointing up is skipped);
+2. position: a grid over the grasp region where the part's footprint lies inside the region and
+   at least ``gap`` from every other part's footprint (room for the fingers when regrasping),
+   nearest the part first. The height rests the part's lowest point ``drop`` above the table.
+
+:func:`choose_put_down` then takes the first candidate the arm reaches (collision-free IK above
+it and at it, the held part included), trying at most ``max_ik_per_orientation`` of each family
+(a squat part held on its side cannot be stood up: the hand would have to be level below its
+own thickness, and every upright candidate fails; it is then put down as it is held).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from arch_bt.cad.polygon import convex_overlap
+from arch_bt.geometry import Pose, matrix_to_quat, rotation_angle
+from arch_bt.spawn import footprint
+
+ORIENTATIONS = ("upright", "as_held")
+
+
+@dataclass(frozen=True)
+class PutDownConfig:
+    grid_step: float = 0.03  # m between candidate positions
+    yaw_steps: int = 12  # orientations about the vertical per family
+    gap: float = 0.02  # m kept between the part's footprint and any other part's
+    drop: float = 0.003  # m above the table the part is released
+    max_ik_per_orientation: int = 12  # candidates tried on the arm per family before the next
+    spots_per_yaw: int = 2  # free positions tried per orientation
+
+
+@dataclass(frozen=True)
+class PutDown:
+    pose: Pose  # part pose (world)
+    orientation: str  # "upright" | "as_held"
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _resting(vertices: np.ndarray, R: np.ndarray, xy: np.ndarray, drop: float) -> Pose:
+    zmin = float((vertices @ R.T)[:, 2].min())
+    return Pose((float(xy[0]), float(xy[1]), drop - zmin), tuple(matrix_to_quat(R).tolist()))
+
+
+def orientations(part_now: Pose, tcp_now: Pose, tcp_from_part: Pose,
+                 config: PutDownConfig) -> list[tuple[str, np.ndarray]]:
+    """(family, part rotation) candidates, upright first, then by how far the hand must turn."""
+    out: list[tuple[int, float, str, np.ndarray]] = []
+    part_from_tcp = tcp_from_part.inverse().rotation
+    bases = {"upright": np.eye(3), "as_held": part_now.rotation}
+    for k, family in enumerate(ORIENTATIONS):
+        R0 = bases[family]
+        for j in range(config.yaw_steps):
+            R = _rz(2.0 * math.pi * j / config.yaw_steps) @ R0
+            R_tcp = R @ part_from_tcp
+            if R_tcp[2, 2] > 0.2:  # the TCP would point up: out of the hand's reach
+                continue
+            turn = rotation_angle(tcp_now.rotation.T @ R_tcp)
+            out.append((k, turn, family, R))
+    out.sort(key=lambda c: (c[0], round(c[1], 6)))
+    return [(family, R) for _, _, family, R in out]
+
+
+def free_spots(vertices: np.ndarray, R: np.ndarray, near_xy: np.ndarray,
+               region_lo: np.ndarray, region_hi: np.ndarray, obstacles: list[np.ndarray],
+               config: PutDownConfig) -> Iterator[np.ndarray]:
+    """Grid positions (nearest ``near_xy`` first) where the part's footprint in rotation ``R``
+    lies inside the region and ``gap`` away from every obstacle footprint."""
+    fp0 = footprint(vertices, _resting(vertices, R, np.zeros(2), 0.0))
+    lo, hi = region_lo - fp0.min(axis=0), region_hi - fp0.max(axis=0)
+    if np.any(lo > hi):
+        return
+    xs = np.arange(lo[0], hi[0] + 1e-9, config.grid_step)
+    ys = np.arange(lo[1], hi[1] + 1e-9, config.grid_step)
+    grid = np.array([(x, y) for x in xs for y in ys])
+    order = np.argsort(np.linalg.norm(grid - near_xy[None, :2], axis=1), kind="stable")
+    for xy in grid[order]:
+        fp = fp0 + xy
+        if not any(convex_overlap(fp, ob, tol=-config.gap) for ob in obstacles):
+            yield xy
+
+
+def candidates(vertices: np.ndarray, part_now: Pose, tcp_now: Pose, tcp_from_part: Pose,
+               region_lo: np.ndarray, region_hi: np.ndarray, obstacles: list[np.ndarray],
+               config: PutDownConfig) -> Iterator[PutDown]:
+    """Every put-down candidate, best first (see the module docstring)."""
+    for family, R in orientations(part_now, tcp_now, tcp_from_part, config):
+        spots = free_spots(vertices, R, part_now.p, region_lo, region_hi, obstacles, config)
+        for n, xy in enumerate(spots):
+            if n >= config.spots_per_yaw:
+                break
+            yield PutDown(_resting(vertices, R, xy, config.drop), family)
+
+
+def choose_put_down(cands: Iterator[PutDown], reachable: Callable[[Pose], str],
+                    config: PutDownConfig) -> tuple[PutDown | None, str]:
+    """The first candidate ``reachable`` accepts (it returns "" or why not), and a summary."""
+    tried: dict[str, int] = {}
+    per_family: dict[str, int] = {}
+    for k, c in enumerate(cands):
+        n = per_family.get(c.orientation, 0)
+        if n >= config.max_ik_per_orientation:
+            continue
+        per_family[c.orientation] = n + 1
+        why = reachable(c.pose)
+        if not why:
+            return c, f"{c.orientation} after {k + 1} candidates"
+        tried[why] = tried.get(why, 0) + 1
+    if not tried:
+        return None, "no free spot in the grasp region"
+    return None, ("no reachable free spot: " + ", ".join(f"{n} x {w}" for w, n in tried.items()))
+
+
+__all__ = ["PutDownConfig", "PutDown", "candidates", "choose_put_down", "free_spots",
+           "orientations"]
