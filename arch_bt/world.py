@@ -46,6 +46,11 @@ class WorldModel(Protocol):
     def grasped(self, name: str, tcp_from_part: Pose) -> None:
         """Book ``name`` as held with this grasp (its pose follows the hand from now on)."""
 
+    @property
+    def held_pose_uncertainty(self) -> tuple[float, float]:
+        """(m, rad): how far the pose of a part in the hand may be off (about p95). Zero for
+        ground truth; for an estimate booked at the grasp, the estimate's own error."""
+
 
 class GroundTruthWorld:
     """Poses read from the simulator: for oracles and for suites that say perception is off."""
@@ -67,3 +72,7 @@ class GroundTruthWorld:
 
     def grasped(self, name: str, tcp_from_part: Pose) -> None:
         self.state.held = name
+
+    @property
+    def held_pose_uncertainty(self) -> tuple[float, float]:
+        return 0.0, 0.0

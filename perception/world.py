@@ -16,6 +16,7 @@ grasp. When it is released, it stays where the hand left it until it is re-estim
 from __future__ import annotations
 
 import logging
+import math
 
 from arch_bt.geometry import Pose
 from arch_bt.world import AssemblyState
@@ -26,6 +27,10 @@ from perception.sensor import Sensor
 from perception.symmetry import add_s, pose_error
 
 log = logging.getLogger(__name__)
+
+#: (m, rad) how far a held part's pose may be off: the grasp is booked from one estimate, whose
+#: error bound (p95) is 4 mm and 5 deg (bench/pose_eval.py, with the noise model on)
+HELD_POSE_UNCERTAINTY = (0.004, math.radians(5.0))
 
 
 class _TrackingState(AssemblyState):
@@ -90,10 +95,14 @@ class PerceptionWorld:
             else:
                 self._seen.discard(n)
             last = self._estimates.get(n)
-            if e.pose is None and (n in self._placed or (last is not None and last.pose is not None)):
-                # Not seen this time (the hand over it while grasping, an arm in the view):
-                # keep what was known, as a tracker holds its last pose under occlusion.
-                log.warning("perception: %s not seen (%s); keeping its last estimate", n,
+            known = n in self._placed or (last is not None and last.pose is not None
+                                          and (e.poor or not last.poor))
+            if (e.pose is None or e.poor) and known:
+                # Not seen this time, or seen too little to trust (the hand over it while
+                # grasping, an arm in the view): keep what was known, as a tracker holds its
+                # last pose under occlusion. A poor estimate of a part half hidden by the
+                # fingers was 40-60 mm off (Beam legs), and replaced a good one.
+                log.warning("perception: %s not seen well (%s); keeping its last estimate", n,
                             ", ".join(e.reasons))
                 continue
             self._placed.pop(n, None)
@@ -109,6 +118,10 @@ class PerceptionWorld:
         """Book ``name`` held with the grasp GRASP measured (see the module docstring)."""
         self.state.held = name
         self._tcp_from_held = tcp_from_part
+
+    @property
+    def held_pose_uncertainty(self) -> tuple[float, float]:
+        return HELD_POSE_UNCERTAINTY
 
     def estimate(self, name: str) -> PoseEstimate:
         """The latest estimate with its confidence and ``poor`` flag."""

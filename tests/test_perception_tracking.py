@@ -35,3 +35,27 @@ def test_held_part_follows_the_hand_and_stays_where_released():
         assert world.part_pose("leg_1").distance_to(moved)[0] > 1e-3
     finally:
         scene.close()
+
+
+def test_a_poor_estimate_does_not_replace_a_good_one():
+    # A Beam leg half hidden by the closing fingers was estimated 48 mm into the table (flagged
+    # poor); it replaced the good estimate, GRASP booked the grasp from it, and INSERT then
+    # "seated" a leg that stood 23 mm proud and tilted 14 deg.
+    from perception.estimator import PoseEstimate
+
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    scene = build_scene(task, seed=0)
+    try:
+        world = PerceptionWorld(scene.backend, task)
+        good = world.part_pose("leg_1")
+        sunk = Pose(tuple((good.p - [0.0, 0.0, 0.048]).tolist()), good.orientation)
+        estimate = world.estimator.estimate
+        world.estimator.estimate = lambda obs, n: (PoseEstimate(
+            n, sunk, 0.3, 0.004, 0.4, 120, True, ("low fitness",), 0.01) if n == "leg_1"
+            else estimate(obs, n))
+        world.refresh(["leg_1"])
+        assert not world.seen("leg_1")
+        assert world.part_pose("leg_1").distance_to(good)[0] < 1e-9
+        assert world.estimate("leg_1").poor is False
+    finally:
+        scene.close()

@@ -144,21 +144,39 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
         finally:
             writer.close()
         trace = read_trace(trace_path)
+        # Scored against ground truth, whatever the robot believed: with perception a booked
+        # insertion rests on an estimate, and physics may have moved a part after its booking.
+        truly = truly_assembled(task, be)
+        short = [p for p in task.movable_parts if p not in truly]
+        ok = result.ok and not short
+        verdict = () if ok or not result.ok else (
+            "not_assembled: booked done but truly out of tolerance: " + ", ".join(short),)
         shortest = task.total_shortest_path_length(
             {n: scene.placements[n].orientation for n in task.movable_parts})
         attempts = attempts_from_trace(trace)
         return TrialRecord(
-            trial=i, seed=seed, success=result.ok, shortest_path=shortest, attempts=attempts,
+            trial=i, seed=seed, success=ok, shortest_path=shortest, attempts=attempts,
             failure_reasons=tuple(a.reason for a in attempts if not a.ok)
-            + (() if result.ok else (result.reason,)),
+            + (() if result.ok else (result.reason,)) + verdict,
             wall_s=time.perf_counter() - t0, sim_s=float(result.sim_time),
             trace=str(trace_path),
             extra={"parts": list(task.movable_parts), "result_reason": result.reason,
+                   "truly_assembled": sorted(truly),
                    "faults": backend.log.events + world.log.events,
                    "orientations": {n: p.orientation for n, p in scene.placements.items()}},
         )
     finally:
         scene.close()
+
+
+def truly_assembled(task: Any, backend: Any) -> set[str]:
+    """The movable parts that are within their tolerances in the simulator's true state."""
+    from arch_bt.engine.conditions import insertion_error
+    from arch_bt.world import GroundTruthWorld
+
+    truth = GroundTruthWorld(backend)
+    return {p for p in task.movable_parts
+            if insertion_error(task, truth, p).within(task.part(p).tolerances)}
 
 
 def suite_parts(suite: SuiteSpec) -> list[str]:

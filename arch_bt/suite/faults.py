@@ -218,6 +218,13 @@ class NoisyWorld:
     def grasped(self, name: str, tcp_from_part: Pose) -> None:
         self._inner.grasped(name, tcp_from_part)
 
+    @property
+    def held_pose_uncertainty(self) -> tuple[float, float]:
+        """The inner model's, plus this model's own noise bound (it also moves held parts)."""
+        lat, ang = self._inner.held_pose_uncertainty
+        return (lat + self._noise.translation_mm / 1000.0,
+                ang + math.radians(self._noise.rotation_deg))
+
     def notify(self, kind: str, data: dict[str, Any]) -> None:
         skill, part = data.get("skill"), (data.get("params") or {}).get("part")
         if skill != "INSERT" or part is None:

@@ -351,6 +351,10 @@ class EnvWorld:
     def grasped(self, name: str, tcp_from_part: Pose) -> None:
         self.state.held = name
 
+    @property
+    def held_pose_uncertainty(self) -> tuple[float, float]:
+        return 0.0, 0.0
+
 
 def make_env(config: InsertEnvConfig | None = None, seed: int | None = None):
     """Factory for vector envs (one PyBullet client each)."""

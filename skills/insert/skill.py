@@ -24,15 +24,17 @@ gets it there (:func:`pre_insert_tcp` gives that pose).
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
 from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
+from arch_bt.tasks.spec import Tolerances
 from skills.insert.controller import ControllerConfig, TwistController, compose_action, make_base
 from skills.insert.observation import InsertFrames, build_observation, insertion_error
 
@@ -59,6 +61,22 @@ class InsertParams:
         if self.timeout_s <= 0 or self.jam_force <= 0 or self.jam_steps < 1:
             raise ValueError("INSERT: timeout_s > 0, jam_force > 0 and jam_steps >= 1 are required, got "
                              f"{self.timeout_s}, {self.jam_force}, {self.jam_steps}")
+
+
+def success_tolerances(tol: Tolerances, world: Any) -> Tolerances:
+    """When INSERT calls a part home: the task's tolerances, the lateral and angular ones
+    widened by how far the world model's pose of the held part may be off.
+
+    Depth is measured along the goal axis, which an in-hand error of a few millimetres and
+    degrees barely changes; a lateral or tilt error of the estimate, though, cannot be told from
+    a real one. A part at depth in its socket is held there laterally by the socket's walls
+    (its clearance), so the widened check still says "in", and only then; with ground truth the
+    uncertainty is zero and the check is the task's own. (A suite scores the result against
+    ground truth, see arch_bt/suite/episode.py.)"""
+    lat, ang = getattr(world, "held_pose_uncertainty", (0.0, 0.0))
+    if lat <= 0.0 and ang <= 0.0:
+        return tol
+    return replace(tol, lateral=tol.lateral + lat, angle_deg=tol.angle_deg + math.degrees(ang))
 
 
 def estimated_goal(ctx: SkillContext, part: str) -> Pose:
@@ -130,7 +148,7 @@ class InsertSkill:
         if violations:
             return SkillResult.from_violations(violations)
         be, task = ctx.backend, ctx.task
-        tol = task.part(params.part).tolerances
+        tol = success_tolerances(task.part(params.part).tolerances, ctx.world)
         frames = self._frames(ctx, params)
         ctl = TwistController(be, frames.goal, frames.tcp_from_tip, self.controller_config)
         if hasattr(self.strategy, "reset"):
