@@ -31,6 +31,10 @@ from skills.motion import hold_position, linear, missing_services, plan_and_exec
 from skills.put_down import PutDownConfig, candidates, choose_put_down
 
 
+#: m beyond the part's own extent from the TCP: farther than this, a "held" part is not in the hand
+NOT_IN_HAND_MARGIN = 0.03
+
+
 def _raised(pose: Pose, dz: float) -> Pose:
     return Pose(tuple((pose.p + [0, 0, dz]).tolist()), pose.orientation)
 
@@ -127,9 +131,31 @@ class Place:
         return self._memo[key]
 
     def preconditions(self, ctx, params) -> list[Violation]:
+        if self._not_in_hand(ctx, params):
+            return []  # opening the hand is always possible
         return self._targets(ctx, params)[1]
 
+    @staticmethod
+    def _not_in_hand(ctx, params) -> bool:
+        """Booked as held, but the world model has the part away from the fingers (it fell
+        where the hand did not notice): the booking is wrong, and only opening the hand fixes
+        it. (A perceived held part follows the hand by kinematics: never true there.)"""
+        if ctx.world.state.held != params.part or services_of(ctx) is None:
+            return False
+        lo, hi = ctx.task.geometry(params.part).bounds()
+        reach = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)))) + NOT_IN_HAND_MARGIN
+        return float(np.linalg.norm(ctx.world.part_pose(params.part).p - ctx.backend.ee_pose().p)) > reach
+
     def execute(self, ctx, params) -> SkillRun:
+        if self._not_in_hand(ctx, params):
+            be, g = ctx.backend, ctx.task.workcell.gripper
+            be.gripper_command(g.max_width, g.grasp_force)
+            yield from wait(40)
+            ctx.world.state.held = None
+            ctx.world.refresh([params.part])
+            ctx.motion.detach(ctx.world.part_pose(params.part))
+            return SkillResult.failure("not_in_hand", f"{params.part} was booked as held but is "
+                                       "not in the hand: opened it")
         targets, violations = self._targets(ctx, params)
         if violations:
             return SkillResult.from_violations(violations)

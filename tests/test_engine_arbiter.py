@@ -293,3 +293,31 @@ def test_oracle_inserts_from_a_side_grasp_when_the_tree_cannot_reorient():
     assert d.choice == "INSERT(leg_1)" and "side grasp" in d.reason
     d = OraclePolicy(ctx).decide(obs, [opt("INSERT", False), opt("PLACE")], [])
     assert d.choice == "PLACE(leg_1)"
+
+
+def test_oracle_stops_putting_down_a_part_that_comes_back_on_its_side():
+    """A Stool foot held on its side cannot be stood up by the hand (it is too squat): each
+    put-down leaves it lying, and the regrasp is a side grasp again. After ``put_downs``
+    put-downs the oracle gives up on it instead of looping until the horizon."""
+    import numpy as np
+
+    from arch_bt.engine.arbiter import DecisionRecord, Observation, Option
+    from arch_bt.geometry import Pose
+    from tests.test_engine_fakes import fake_context
+
+    ctx = fake_context()
+    ctx.backend.held = "leg_1"
+    ctx.backend.poses["leg_1"] = Pose((0.45, -0.3, 0.02), (0.7071068, 0.0, 0.0, 0.7071068))  # lying
+    ctx.world.state.held = "leg_1"
+    options = [Option(f"{s}(leg_1)", s.lower(), 0, s, {"part": "leg_1"}, {"part": "leg_1"}, s != "INSERT")
+               for s in ("INSERT", "PLACE")]
+    obs = Observation(0, 0.0, Pose(), 0.03, np.zeros(6), "leg_1", frozenset(), {}, "after_success")
+
+    def put_down(k):
+        return DecisionRecord(k, k, "assemble", "PLACE(leg_1)", "PLACE", {"part": "leg_1"},
+                              "success", part="leg_1")
+
+    oracle = OraclePolicy(ctx, put_downs=2)
+    assert oracle.decide(obs, options, [put_down(0)]).choice == "PLACE(leg_1)"
+    d = oracle.decide(obs, options, [put_down(0), put_down(1)])
+    assert d.choice is None and "no feasible option for leg_1" in d.reason

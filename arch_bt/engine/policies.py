@@ -79,16 +79,18 @@ class OraclePolicy:
        feasible now, go after the other ready parts);
     3. held and upright -> INSERT (after ``insert_retries`` failed inserts of it in a row:
        PLACE it and regrasp); held and not upright -> REORIENT, else INSERT from the side grasp
-       if the tree has no REORIENT for it, else PLACE; not held -> GRASP, first
-       PLACE-ing anything else the bookkeeping says is held.
+       if the tree has no REORIENT for it, else PLACE (at most ``put_downs`` times per part: a
+       squat part comes back on its side every time); not held -> GRASP, first PLACE-ing
+       whatever the bookkeeping says is held (another part, or this one, which then is not
+       in the hand: PLACE opens it).
 
     It only chooses feasible options; when nothing it wants is feasible it gives up with the
     reasons, which ends the arbiter with a FAILURE instead of looping."""
 
     name = "oracle"
 
-    def __init__(self, ctx: Any, insert_retries: int = 2):
-        self.ctx, self.insert_retries = ctx, insert_retries
+    def __init__(self, ctx: Any, insert_retries: int = 2, put_downs: int = 2):
+        self.ctx, self.insert_retries, self.put_downs = ctx, insert_retries, put_downs
         self._true = _TruePoses(ctx.backend)
 
     def _held_truly(self, part: str) -> bool:
@@ -162,10 +164,17 @@ class OraclePolicy:
                 # turn the part upright with the hand (its pre-insert pose follows the grasp)
                 wants.append(("INSERT", target, f"holding {target} on its side: insert from "
                                                 "the side grasp"))
-                wants.append(("PLACE", target, f"cannot reorient {target}: put it down"))
+                # else put it down, standing up if the hand can (PLACE without a pose); a part
+                # that came back on its side from that many put-downs cannot be stood up so
+                put_downs = sum(1 for r in history if r.skill == "PLACE" and r.part == target)
+                if put_downs < self.put_downs:
+                    wants.append(("PLACE", target, f"cannot reorient {target}: put it down "
+                                                   "(standing, if the hand can) and regrasp"))
         else:
-            if booked is not None and booked != target:
-                wants.append(("PLACE", booked, f"booked as holding {booked}"))
+            if booked is not None:
+                why = (f"booked as holding {booked}" if booked != target else
+                       f"booked as holding {target}, which is not in the hand: open it")
+                wants.append(("PLACE", booked, why))
             wants.append(("GRASP", target, f"{target} is the next part"))
         for skill, part, why in wants:
             d = choose(_pick(options, skill, part), why)
