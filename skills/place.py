@@ -113,8 +113,9 @@ class Place:
 
             def reachable(pose: Pose) -> str:
                 r = self._reach(ctx, mo, pose, params)
-                if isinstance(r, Violation):
-                    return r.reason
+                if isinstance(r, Violation):  # the colliding pair says what is in the way
+                    pair = r.message.rsplit(": ", 1)[-1] if r.reason == "collision" else ""
+                    return f"{r.reason} ({pair})" if pair else r.reason
                 reached[id(pose)] = r
                 return ""
 

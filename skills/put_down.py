@@ -12,8 +12,11 @@ Candidates, best first (pure geometry, no simulator):
    each turned about the vertical in ``yaw_steps`` steps, nearest the hand's present orientation
    first (the TCP pose follows from the in-hand transform; a TCP pointing up is skipped);
 2. position: a grid over the grasp region where the part's footprint lies inside the region and
-   at least ``gap`` from every other part's footprint (room for the fingers when regrasping),
-   nearest the part first. The height rests the part's lowest point ``drop`` above the table.
+   at least ``gap`` from every other part's footprint (room for the fingers when regrasping);
+   the most open first (the hand, 20 cm across, and the arm must fit beside the neighbours:
+   nearest-first spots next to where a part fell all had the hand in a neighbour), up to
+   ``open_room``, then the nearest. The height rests the part's lowest point ``drop`` above
+   the table.
 
 :func:`choose_put_down` then takes the first candidate the arm reaches (collision-free IK above
 it and at it, the held part included), trying at most ``max_ik_per_orientation`` of each family
@@ -44,6 +47,7 @@ class PutDownConfig:
     drop: float = 0.003  # m above the table the part is released
     max_ik_per_orientation: int = 12  # candidates tried on the arm per family before the next
     spots_per_yaw: int = 2  # free positions tried per orientation
+    open_room: float = 0.12  # m from every other part: beyond this a spot counts as open
 
 
 @dataclass(frozen=True)
@@ -93,11 +97,28 @@ def free_spots(vertices: np.ndarray, R: np.ndarray, near_xy: np.ndarray,
     xs = np.arange(lo[0], hi[0] + 1e-9, config.grid_step)
     ys = np.arange(lo[1], hi[1] + 1e-9, config.grid_step)
     grid = np.array([(x, y) for x in xs for y in ys])
-    order = np.argsort(np.linalg.norm(grid - near_xy[None, :2], axis=1), kind="stable")
-    for xy in grid[order]:
-        fp = fp0 + xy
+    room = np.array([min(config.open_room, _clearance(xy, obstacles)) for xy in grid])
+    dist = np.linalg.norm(grid - near_xy[None, :2], axis=1)
+    for k in np.lexsort((dist, -np.round(room, 3))):
+        fp = fp0 + grid[k]
         if not any(convex_overlap(fp, ob, tol=-config.gap) for ob in obstacles):
-            yield xy
+            yield grid[k]
+
+
+def _clearance(xy: np.ndarray, polygons: list[np.ndarray]) -> float:
+    """Distance (m) from the point to the nearest polygon (0 inside one; inf without any)."""
+    best = math.inf
+    for poly in polygons:
+        a, b = poly, np.roll(poly, -1, axis=0)
+        ab = b - a
+        t = np.clip(np.einsum("ij,ij->i", xy - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab),
+                                                                   1e-300), 0.0, 1.0)
+        d = float(np.min(np.linalg.norm(a + t[:, None] * ab - xy, axis=1)))
+        cross = ab[:, 0] * (xy[1] - a[:, 1]) - ab[:, 1] * (xy[0] - a[:, 0])
+        if np.all(cross >= 0) or np.all(cross <= 0):
+            d = 0.0  # inside (convex)
+        best = min(best, d)
+    return best
 
 
 def candidates(vertices: np.ndarray, part_now: Pose, tcp_now: Pose, tcp_from_part: Pose,
@@ -114,7 +135,8 @@ def candidates(vertices: np.ndarray, part_now: Pose, tcp_now: Pose, tcp_from_par
 
 def choose_put_down(cands: Iterator[PutDown], reachable: Callable[[Pose], str],
                     config: PutDownConfig) -> tuple[PutDown | None, str]:
-    """The first candidate ``reachable`` accepts (it returns "" or why not), and a summary."""
+    """The first candidate ``reachable`` accepts (it returns "" or why not), and a summary
+    (each distinct reason counted, most frequent first)."""
     tried: dict[str, int] = {}
     per_family: dict[str, int] = {}
     for k, c in enumerate(cands):
@@ -128,7 +150,8 @@ def choose_put_down(cands: Iterator[PutDown], reachable: Callable[[Pose], str],
         tried[why] = tried.get(why, 0) + 1
     if not tried:
         return None, "no free spot in the grasp region"
-    return None, ("no reachable free spot: " + ", ".join(f"{n} x {w}" for w, n in tried.items()))
+    ranked = sorted(tried.items(), key=lambda kv: -kv[1])
+    return None, ("no reachable free spot: " + ", ".join(f"{n} x {w}" for w, n in ranked))
 
 
 __all__ = ["PutDownConfig", "PutDown", "candidates", "choose_put_down", "free_spots",

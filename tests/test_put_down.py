@@ -12,7 +12,8 @@ import pytest
 
 from arch_bt.geometry import Pose, rpy_to_quat
 from arch_bt.spawn import footprint
-from skills.put_down import PutDownConfig, candidates, choose_put_down, free_spots, orientations
+from skills.put_down import (PutDownConfig, _clearance, candidates, choose_put_down, free_spots,
+                             orientations)
 
 # a 3 x 3 x 12 cm bar (a Stool leg), axis along part z
 BAR = np.array([[x, y, z] for x in (-0.015, 0.015) for y in (-0.015, 0.015) for z in (-0.06, 0.06)])
@@ -55,10 +56,10 @@ def test_orientations_that_point_the_hand_up_are_never_offered():
         assert (R @ tcp_from_part.inverse().rotation)[2, 2] <= 0.2
 
 
-def test_free_spots_stay_inside_the_region_and_clear_of_other_parts_nearest_first():
+def test_free_spots_stay_inside_the_region_clear_of_other_parts_most_open_then_nearest():
     cfg = PutDownConfig()
     other = footprint(BAR, Pose((0.45, -0.30, 0.06)))
-    near = np.array([0.45, -0.30])
+    near = np.array([0.45, -0.30])  # where the part fell: right next to the other one
     spots = list(free_spots(BAR, np.eye(3), near, LO, HI, [other], cfg))
     assert spots, "a nearly empty region has room"
     for xy in spots:
@@ -66,8 +67,12 @@ def test_free_spots_stay_inside_the_region_and_clear_of_other_parts_nearest_firs
         assert np.all(fp >= LO - 1e-9) and np.all(fp <= HI + 1e-9)
         # at least the gap from the other part (axis-aligned squares: the centre distance)
         assert max(abs(xy[0] - 0.45), abs(xy[1] + 0.30)) >= 0.03 + cfg.gap - 1e-9
-    d = [np.linalg.norm(xy - near) for xy in spots]
-    assert d == sorted(d)
+    room = [round(min(cfg.open_room, _clearance(xy, [other])), 3) for xy in spots]
+    assert room == sorted(room, reverse=True)  # room for the hand first
+    assert room[0] == pytest.approx(cfg.open_room)
+    first_open = [xy for xy, r in zip(spots, room) if r == room[0]]
+    d = [np.linalg.norm(xy - near) for xy in first_open]
+    assert d == sorted(d)  # then the nearest
 
 
 def test_a_full_region_has_no_free_spot_and_says_so():

@@ -126,6 +126,17 @@ class ArbiterPolicy(Protocol):
                history: Sequence[DecisionRecord]) -> Decision: ...
 
 
+#: violations that only restate the bookkeeping (the trace gives their reason, not the message)
+_BOOKKEEPING = frozenset({"not_holding", "gripper_not_empty", "prerequisites", "dependencies"})
+
+
+def _why(option: Option) -> dict[str, str]:
+    """The messages of an option's substantive violations (geometry, reach, planning)."""
+    msgs = [f"{v.reason}: {v.message}" for v in option.violations
+            if v.reason not in _BOOKKEEPING and v.message]
+    return {"why": "; ".join(msgs)} if msgs else {}
+
+
 def observe(ctx: Any, trigger: str, last_failure: str = "") -> Observation:
     be, world = ctx.backend, ctx.world
     parts = {p: world.part_pose(p) for p in ctx.task.movable_parts}
@@ -246,7 +257,8 @@ class Arbiter(py_trees.composites.Composite):
             "decision", self, index=len(self.history), policy=getattr(self.policy, "name", "?"),
             trigger=trigger, last_failure=last_failure, observation=obs.summary(),
             options=[{"key": o.key, "skill": o.skill, "feasible": o.feasible,
-                      "violations": [v.reason for v in o.violations]} for o in options],
+                      "violations": [v.reason for v in o.violations],
+                      **_why(o)} for o in options],
             scores={k: round(float(s), 4) for k, s in decision.scores.items()},
             choice=decision.choice, params=dict(args), reason=decision.reason or problem)
         if decision.choice is None:
