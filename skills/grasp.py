@@ -62,14 +62,16 @@ class GraspPlan:
     q_pre: np.ndarray
     q_grasp: np.ndarray
     width: float  # expected finger span on the part (m)
-    mode: str  # "top" | "side"
+    mode: str  # "top" | "side" | "tilted"
 
 
-def _tcp_frame(position: np.ndarray, closing: np.ndarray) -> Pose:
-    """TCP pointing down (z = -world z), fingers closing along the horizontal ``closing``."""
+def _tcp_frame(position: np.ndarray, closing: np.ndarray,
+               approach: np.ndarray | None = None) -> Pose:
+    """TCP pointing down (z = -world z, or ``approach``, which must be orthogonal to the
+    closing direction), fingers closing along the horizontal ``closing``."""
     y = np.array([closing[0], closing[1], 0.0])
     y /= np.linalg.norm(y)
-    z = np.array([0.0, 0.0, -1.0])
+    z = np.array([0.0, 0.0, -1.0]) if approach is None else approach / np.linalg.norm(approach)
     x = np.cross(y, z)
     R = np.column_stack([x, y, z])
     return Pose(tuple(position.tolist()), tuple(matrix_to_quat(R).tolist()))
@@ -101,10 +103,17 @@ def grasp_candidates(ctx, part: str, site: str = "grasp") -> tuple[list[tuple[Po
         closing, width, mode = Rs[:, 0], geom.grasp_width, "top"
         if np.linalg.norm(closing[:2]) < 1e-6:
             closing = Rs[:, 1]
-    elif zc <= SIDE_COS:
+    else:
+        # Lying (within 30 deg of level): the fingers come straight down across the axis.
+        # Tilted (leaning on a neighbour, 30-60 deg from upright): they come square to the axis,
+        # the approach tilted with it, so that both pads sit on the part.
         axis = Rs[:, 2]
         closing = np.cross([0.0, 0.0, 1.0], axis)
         closing /= np.linalg.norm(closing)
+        approach = None
+        if zc > SIDE_COS:
+            down = np.array([0.0, 0.0, -1.0])
+            approach = down - axis * float(down @ axis)
         site_z = geom.sites[site].p[2]
         c_part = P.rotation.T @ closing
         out = []
@@ -117,12 +126,11 @@ def grasp_candidates(ctx, part: str, site: str = "grasp") -> tuple[list[tuple[Po
             position = S.p + axis * dz
             position[2] = max(position[2], FINGERTIP_BELOW_TCP + 0.006)  # fingertips off the table
             for sign in (1.0, -1.0):
-                out.append((_tcp_frame(position, sign * closing), width, "side", dz))
+                out.append((_tcp_frame(position, sign * closing, approach), width,
+                            "side" if approach is None else "tilted", dz))
         if not out:
             return [], f"no collision piece of {part!r} spans its {site!r} site"
         return out, ""
-    else:
-        return [], f"part {part!r} is tilted ({math.degrees(math.acos(zc)):.0f} deg): no grasp"
     if width is None:
         return [], f"part {part!r} is not graspable (no grasp width)"
     # closing directions: the part's z symmetry (upright only) and the gripper's own pi symmetry

@@ -95,3 +95,17 @@ def test_a_lying_leg_is_offered_the_grasp_site_first_then_points_along_its_axis(
     for tcp, _, _, s in cands:  # each candidate sits on the axis, s from the site
         d = tcp.p[:2] - site_w[:2]
         assert np.linalg.norm(d - axis[:2] * s) < 1e-6
+
+
+def test_a_leg_leaning_on_a_neighbour_is_grasped_square_to_its_axis(beam):
+    # 45 deg from upright: neither a top grasp nor a straight-down side grasp fits it
+    leaning = Pose((0.45, -0.25, 0.05), tuple(rpy_to_quat(math.pi / 4, 0.0, 0.3).tolist()))
+    ctx = SimpleNamespace(task=beam, world=_World({**_rest_poses(beam), "leg_2": leaning}))
+    cands, why = grasp_candidates(ctx, "leg_2")
+    assert why == "" and {c[2] for c in cands} == {"tilted"}
+    axis = (leaning @ beam.geometry("leg_2").sites["grasp"]).rotation[:, 2]
+    for tcp, *_ in cands:
+        R = tcp.rotation
+        assert abs(R[:, 1] @ axis) < 1e-9 and abs(R[:, 2] @ axis) < 1e-9  # square to the axis
+        assert abs(R[2, 1]) < 1e-9  # the fingers close level
+        assert R[2, 2] < -0.5  # and come from above
