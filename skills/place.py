@@ -17,6 +17,7 @@ spot is not an assembly goal).
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -33,6 +34,12 @@ from skills.put_down import PutDownConfig, candidates, choose_put_down
 
 #: m beyond the part's own extent from the TCP: farther than this, a "held" part is not in the hand
 NOT_IN_HAND_MARGIN = 0.03
+RELEASE_TRIES = 3  # attempts to open the fingers, backing off between them
+RELEASE_MIN_OPENING = 0.005  # m the fingers must open by to count as released
+RELEASE_BACK_OFF = 0.002  # m along -approach between attempts
+
+
+log = logging.getLogger(__name__)
 
 
 def _raised(pose: Pose, dz: float) -> Pose:
@@ -119,9 +126,10 @@ class Place:
                 reached[id(pose)] = r
                 return ""
 
+            grow = self.put_down.region_margin
             cands = candidates(_vertices(task, params.part), world.part_pose(params.part),
-                               be.ee_pose(), mo.tcp_from_held, region.lo, region.hi, obstacles,
-                               self.put_down)
+                               be.ee_pose(), mo.tcp_from_held, region.lo - grow, region.hi + grow,
+                               obstacles, self.put_down)
             found, why = choose_put_down(cands, reachable, self.put_down)
             if found is None:
                 self._memo[key] = (None, [Violation("no_put_down", f"put down {params.part}: {why}")])
@@ -135,6 +143,24 @@ class Place:
         if self._not_in_hand(ctx, params):
             return []  # opening the hand is always possible
         return self._targets(ctx, params)[1]
+
+    @staticmethod
+    def _open(be, width: float, force: float):
+        """Open to ``width``; fingers held shut (a fingertip pinned against a fixture wall by
+        the part) are freed by backing the hand off 2 mm along its approach and trying again.
+        Returns whether they opened by at least ``RELEASE_MIN_OPENING``."""
+        start = be.gripper_width()
+        for k in range(RELEASE_TRIES):
+            be.gripper_command(width, force)
+            yield from wait(40)
+            if be.gripper_width() >= start + RELEASE_MIN_OPENING:
+                return True
+            if k + 1 < RELEASE_TRIES:
+                ee = be.ee_pose()
+                back = Pose(tuple((ee.p - ee.rotation[:, 2] * RELEASE_BACK_OFF).tolist()),
+                            ee.orientation)
+                yield from linear(be, back, speed=0.01)
+        return False
 
     @staticmethod
     def _not_in_hand(ctx, params) -> bool:
@@ -176,8 +202,10 @@ class Place:
             if m.outcome is MoveOutcome.NO_IK:
                 return SkillResult.failure("no_ik", "descent left the reachable space")
             width = be.gripper_width()
-            be.gripper_command(min(g.max_width, width + 0.02), g.grasp_force)
-            yield from wait(40)
+            opened = yield from self._open(be, min(g.max_width, width + 0.02), g.grasp_force)
+            if not opened:
+                log.info("PLACE %s: the fingers stayed at %.1f mm after %d tries to open",
+                         params.part, be.gripper_width() * 1000, RELEASE_TRIES)
             ctx.world.state.held = None
             ctx.world.refresh([params.part])
             mo.detach(ctx.world.part_pose(params.part))

@@ -11,12 +11,13 @@ Candidates, best first (pure geometry, no simulator):
 1. orientation: ``upright`` (part +z up) before ``as_held`` (the part's present orientation);
    each turned about the vertical in ``yaw_steps`` steps, nearest the hand's present orientation
    first (the TCP pose follows from the in-hand transform; a TCP pointing up is skipped);
-2. position: a grid over the grasp region where the part's footprint lies inside the region and
-   at least ``gap`` from every other part's footprint (room for the fingers when regrasping);
-   the most open first (the hand, 20 cm across, and the arm must fit beside the neighbours:
-   nearest-first spots next to where a part fell all had the hand in a neighbour), up to
-   ``open_room``, then the nearest. The height rests the part's lowest point ``drop`` above
-   the table.
+2. position: a grid over the grasp region grown by ``region_margin`` (eight Stool parts fill
+   the region itself: no spot in it had room for a level hand) where the part's footprint lies
+   inside that area and at least ``gap`` from every other part's footprint (room for the
+   fingers when regrasping); the most open first (the hand, 20 cm across, and the arm must fit
+   beside the neighbours: nearest-first spots next to where a part fell all had the hand in a
+   neighbour), up to ``open_room``, then the nearest. The height rests the part's lowest point
+   ``drop`` above the table.
 
 :func:`choose_put_down` then takes the first candidate the arm reaches (collision-free IK above
 it and at it, the held part included), trying at most ``max_ik_per_orientation`` of each family
@@ -48,6 +49,7 @@ class PutDownConfig:
     max_ik_per_orientation: int = 12  # candidates tried on the arm per family before the next
     spots_per_yaw: int = 2  # free positions tried per orientation
     open_room: float = 0.12  # m from every other part: beyond this a spot counts as open
+    region_margin: float = 0.08  # m the grasp region is grown by (room beside a full region)
 
 
 @dataclass(frozen=True)
