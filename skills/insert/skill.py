@@ -190,6 +190,16 @@ class InsertSkill:
                                    remaining=err.remaining, lateral=err.lateral, angle=err.angle)
                     if params.release:
                         yield from self._release(ctx, params)
+                        # Look again: a part can come out with the fingers (stool_pd trials 9
+                        # and 18: a foot lifted 25 mm off its leg on the retreat, still booked).
+                        ctx.world.refresh([params.part])
+                        after = self._true_error(ctx, params.part)
+                        if not after.within(tol):
+                            ctx.world.state.mark_undone(params.part)
+                            return SkillResult.failure(
+                                "pulled_out", f"INSERT {params.part}: home, but after the release "
+                                f"{after.remaining * 1e3:.1f} mm short, {after.lateral * 1e3:.1f} mm "
+                                "off", **details)
                     return SkillResult.success(f"{params.part} inserted in {k * be.control_dt:.2f} s", **details)
                 if k % self.action_repeat == 0:
                     obs = build_observation(be, frames, w, prev)
