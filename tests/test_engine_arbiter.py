@@ -16,37 +16,23 @@ from tests.test_engine_fakes import FakePlace, fake_context, fake_engine, write_
 
 HEAD = f"schema: {TREE_SCHEMA}\ntask: {REPO}/tasks/beam.yaml\n"
 
-FLAT = """
-root:
-  arbiter:
-    name: assemble
-    args: {part: pending_parts}
-    until: {condition: {check: all_done}}
-    max_decisions: 40
-    max_failures: 3
-    options:
-      - primitive: {skill: GRASP, params: {part: "{part}"}}
-      - primitive: {skill: INSERT, params: {part: "{part}"}}
-      - primitive: {skill: WIGGLE, params: {part: "{part}"}}
+ARBITER = """arbiter:
+  name: assemble
+  args: {part: pending_parts}
+  until: {condition: {check: all_done}}
+  max_decisions: 40
+  max_failures: 3
+  options:
+    - primitive: {skill: GRASP, params: {part: "{part}"}}
+    - primitive: {skill: INSERT, params: {part: "{part}"}}
+    - primitive: {skill: WIGGLE, params: {part: "{part}"}}
 """
 
+FLAT = "\nroot:\n" + textwrap.indent(ARBITER, "  ")
 
-NESTED = """
-root:
-  sequence:
-    name: assembly
-    memory: true
-    children:
-      - arbiter:
-          name: assemble
-          args: {part: pending_parts}
-          until: {condition: {check: all_done}}
-          max_decisions: 40
-          max_failures: 3
-          options:
-            - primitive: {skill: GRASP, params: {part: "{part}"}}
-            - primitive: {skill: INSERT, params: {part: "{part}"}}
-"""
+# the same arbiter as the first child of a sequence (as the shipped trees have it)
+NESTED = ("\nroot:\n  sequence:\n    name: assembly\n    memory: true\n    children:\n      - "
+          + textwrap.indent(ARBITER, " " * 8).lstrip())
 
 
 def run(tmp_path, policy_factory, body=FLAT, jams=None, misses=None):
