@@ -167,7 +167,9 @@ class Grasp:
     Params: ClassVar[type]
 
     # ------------------------------------------------------------------ planning the grasp
-    def _plan(self, ctx, params) -> tuple[GraspPlan | None, list[Violation]]:
+    def _plan(self, ctx, params, accept=None) -> tuple[GraspPlan | None, list[Violation]]:
+        """The grasp to execute. ``accept(tcp) -> str``, when given, is what the caller will do
+        next with the part in the hand: a reachable grasp it refuses (the reason) is skipped."""
         mo = services_of(ctx)
         if mo is None:
             return None, missing_services()
@@ -208,6 +210,11 @@ class Grasp:
             if not g.ok:
                 last = [Violation(g.reason, f"grasp pose: {g.message}")]
                 continue
+            if accept is not None:
+                refused = accept(tcp)
+                if refused:
+                    last = [Violation("grasp_pose", f"refused by the next step: {refused}")]
+                    continue
             plan = GraspPlan(tcp, pre, a.solutions[0], g.solutions[0], width, mode)
             if self._limit_margin(mo, plan) >= JOINT_MARGIN:
                 return plan, []
@@ -249,8 +256,10 @@ class Grasp:
         return self._plan(ctx, params)[1]
 
     # ------------------------------------------------------------------ execution
-    def execute(self, ctx, params) -> SkillRun:
-        plan, violations = self._plan(ctx, params)
+    def execute(self, ctx, params, accept=None) -> SkillRun:
+        """``accept``: see :meth:`_plan` (REORIENT passes whether the fixture pose is reachable
+        from the grasp)."""
+        plan, violations = self._plan(ctx, params, accept)
         if violations:
             return SkillResult.from_violations(violations)
         be, mo = ctx.backend, ctx.motion

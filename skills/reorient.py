@@ -29,6 +29,9 @@ from skills.motion import FIXTURE, missing_services, services_of
 from skills.place import Place
 
 
+PLACE_APPROACH = 0.05  # m above the fixture pose that the planned move goes to
+
+
 def fixture_pose(ctx) -> Pose:
     for n in ctx.task.fixed_parts:
         if ctx.task.part(n).pose_anchor == "fixture":
@@ -92,13 +95,14 @@ class Reorient:
         if pre:
             return SkillResult.from_violations(pre)
         if ctx.world.state.held != params.part:
-            r = yield from Grasp().execute(ctx, Grasp.Params(params.part))
+            r = yield from Grasp().execute(ctx, Grasp.Params(params.part),
+                                           accept=lambda tcp: self._stands_from(ctx, params, tcp))
             if not r.ok:
                 return r
         mo = ctx.motion
         stand = self.stand_pose(ctx, params, mo.tcp_from_held)
         # the held peg's axis must point down: choose the in-hand flip that makes part z up
-        r = yield from Place().execute(ctx, Place.Params(params.part, stand, approach=0.05,
+        r = yield from Place().execute(ctx, Place.Params(params.part, stand, approach=PLACE_APPROACH,
                                                          clearance=params.drop + 0.004,
                                                          tol_pos=0.02, tol_rot_deg=20.0))
         if not r.ok:
@@ -110,6 +114,25 @@ class Reorient:
         if post:
             return SkillResult.from_violations(post)
         return SkillResult.success(f"{params.part} stood up and regrasped")
+
+    def _stands_from(self, ctx, params, tcp: Pose) -> str:
+        """"" if the arm can stand the part up in the fixture when grasped at ``tcp``, else why.
+        (The side grasp at the site put the hand into the fixture's base for some pegs: 3 of
+        180 FMB trials failed with the hand or a finger colliding with the fixture.)"""
+        mo = ctx.motion
+        part_pose = ctx.world.part_pose(params.part)
+        tcp_from_part = tcp.inverse() @ part_pose
+        target = self.stand_pose(ctx, params, tcp_from_part) @ tcp_from_part.inverse()
+        mo.attach(params.part, tcp_from_part)
+        try:
+            for dz in (PLACE_APPROACH, params.drop + 0.004):
+                up = Pose(tuple((target.p + [0.0, 0.0, dz]).tolist()), target.orientation)
+                ans = mo.ik(ctx.backend, up)
+                if not ans.ok:
+                    return f"fixture pose {ans.reason}: {ans.message}"
+            return ""
+        finally:
+            mo.detach(part_pose)
 
     def postconditions(self, ctx, params) -> list[Violation]:
         if ctx.world.state.held != params.part:
