@@ -16,8 +16,9 @@ Candidates, best first (pure geometry, no simulator):
    inside that area and at least ``gap`` from every other part's footprint (room for the
    fingers when regrasping); the most open first (the hand, 20 cm across, and the arm must fit
    beside the neighbours: nearest-first spots next to where a part fell all had the hand in a
-   neighbour), up to ``open_room``, then the nearest. The height rests the part's lowest point
-   ``drop`` above the table.
+   neighbour), up to ``open_room``, then the nearest; successive orientations take turns over
+   the ``spread`` best spots. The height rests the part's lowest point ``drop`` above the
+   table.
 
 :func:`choose_put_down` then takes the first candidate the arm reaches (collision-free IK above
 it and at it, the held part included), trying at most ``max_ik_per_orientation`` of each family
@@ -27,6 +28,7 @@ own thickness, and every upright candidate fails; it is then put down as it is h
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -46,8 +48,9 @@ class PutDownConfig:
     yaw_steps: int = 12  # orientations about the vertical per family
     gap: float = 0.02  # m kept between the part's footprint and any other part's
     drop: float = 0.003  # m above the table the part is released
-    max_ik_per_orientation: int = 12  # candidates tried on the arm per family before the next
+    max_ik_per_orientation: int = 16  # candidates tried on the arm per family before the next
     spots_per_yaw: int = 2  # free positions tried per orientation
+    spread: int = 8  # the best free positions the orientations take turns over
     open_room: float = 0.12  # m from every other part: beyond this a spot counts as open
     region_margin: float = 0.08  # m the grasp region is grown by (room beside a full region)
 
@@ -127,11 +130,17 @@ def candidates(vertices: np.ndarray, part_now: Pose, tcp_now: Pose, tcp_from_par
                region_lo: np.ndarray, region_hi: np.ndarray, obstacles: list[np.ndarray],
                config: PutDownConfig) -> Iterator[PutDown]:
     """Every put-down candidate, best first (see the module docstring)."""
+    seen: dict[str, int] = {}
     for family, R in orientations(part_now, tcp_now, tcp_from_part, config):
-        spots = free_spots(vertices, R, part_now.p, region_lo, region_hi, obstacles, config)
-        for n, xy in enumerate(spots):
-            if n >= config.spots_per_yaw:
-                break
+        j = seen.get(family, 0)
+        seen[family] = j + 1
+        spots = list(itertools.islice(free_spots(vertices, R, part_now.p, region_lo, region_hi,
+                                                 obstacles, config), config.spread))
+        # the k-th orientation of a family starts k * spots_per_yaw down the list: successive
+        # orientations try different places (a neighbour that is in the hand's way at one spot,
+        # whatever the yaw, is not at the next)
+        for n in range(min(config.spots_per_yaw, len(spots))):
+            xy = spots[(j * config.spots_per_yaw + n) % len(spots)]
             yield PutDown(_resting(vertices, R, xy, config.drop), family)
 
 

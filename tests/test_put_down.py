@@ -75,6 +75,14 @@ def test_free_spots_stay_inside_the_region_clear_of_other_parts_most_open_then_n
     assert d == sorted(d)  # then the nearest
 
 
+def test_successive_orientations_try_different_spots():
+    cfg = PutDownConfig()
+    part, tcp_from_part = upright_in_hand()
+    cands = list(candidates(BAR, part, DOWN, tcp_from_part, LO, HI, [], cfg))
+    first = [tuple(np.round(c.pose.p[:2], 4)) for c in cands[:2 * cfg.spots_per_yaw]]
+    assert len(set(first)) == len(first)  # two orientations, four different places
+
+
 def test_a_full_region_has_no_free_spot_and_says_so():
     cfg = PutDownConfig()
     wall = np.array([[LO[0] - 0.1, LO[1] - 0.1], [HI[0] + 0.1, LO[1] - 0.1],
