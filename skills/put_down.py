@@ -8,9 +8,12 @@ is put down and regrasped square.
 
 Candidates, best first (pure geometry, no simulator):
 
-1. orientation: ``upright`` (part +z up) before ``as_held`` (the part's present orientation);
-   each turned about the vertical in ``yaw_steps`` steps, nearest the hand's present orientation
-   first (the TCP pose follows from the in-hand transform; a TCP pointing up is skipped);
+1. orientation: ``upright`` (part +z up), then ``as_held`` (the part's present orientation),
+   then ``lying`` (on its side: a leg held upright by a level hand too near its foot cannot be
+   stood on the table, the wrist would be in it, but it can be laid down with the hand turned
+   to point down); each turned about the vertical in ``yaw_steps`` steps, nearest the hand's
+   present orientation first (the TCP pose follows from the in-hand transform; a TCP pointing
+   up is skipped);
 2. position: a grid over the grasp region grown by ``region_margin`` (eight Stool parts fill
    the region itself: no spot in it had room for a level hand) where the part's footprint lies
    inside that area and at least ``gap`` from every other part's footprint (room for the
@@ -39,7 +42,7 @@ from arch_bt.cad.polygon import convex_overlap
 from arch_bt.geometry import Pose, matrix_to_quat, rotation_angle
 from arch_bt.spawn import footprint
 
-ORIENTATIONS = ("upright", "as_held")
+ORIENTATIONS = ("upright", "as_held", "lying")
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,8 @@ def orientations(part_now: Pose, tcp_now: Pose, tcp_from_part: Pose,
     """(family, part rotation) candidates, upright first, then by how far the hand must turn."""
     out: list[tuple[int, float, str, np.ndarray]] = []
     part_from_tcp = tcp_from_part.inverse().rotation
-    bases = {"upright": np.eye(3), "as_held": part_now.rotation}
+    lying = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # 90 deg about x
+    bases = {"upright": np.eye(3), "as_held": part_now.rotation, "lying": lying}
     for k, family in enumerate(ORIENTATIONS):
         R0 = bases[family]
         for j in range(config.yaw_steps):

@@ -40,7 +40,8 @@ def test_a_part_held_on_its_side_is_offered_upright_first_with_the_hand_level():
     R_tcp = R @ tcp_from_part.inverse().rotation
     assert abs(R_tcp[2, 2]) < 1e-9  # the approach axis is horizontal: the hand stands it up
     assert any(f == "as_held" for f, _ in cands)
-    assert [f for f, _ in cands] == sorted((f for f, _ in cands), key=("upright", "as_held").index)
+    assert [f for f, _ in cands] == sorted((f for f, _ in cands),
+                                           key=("upright", "as_held", "lying").index)
 
 
 def test_a_part_held_upright_is_put_down_without_turning_the_hand():
@@ -113,8 +114,8 @@ def test_every_unreachable_candidate_is_counted_by_reason_and_bounded_per_family
     asked = []
     found, why = choose_put_down(candidates(BAR, part, DOWN, tcp_from_part, LO, HI, [], cfg),
                                  lambda pose: asked.append(pose) or "collision", cfg)
-    assert found is None and why == "no reachable free spot: 6 x collision"
-    assert len(asked) == 6  # 3 upright + 3 as held
+    assert found is None and why == "no reachable free spot: 9 x collision"
+    assert len(asked) == 9  # 3 upright + 3 as held + 3 lying
 
 
 @pytest.mark.sim
