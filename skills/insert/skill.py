@@ -137,7 +137,8 @@ class InsertSkill:
 
     def postconditions(self, ctx: SkillContext, params: InsertParams) -> list[Violation]:
         err = self._true_error(ctx, params.part)
-        if params.part not in ctx.world.state.done or not err.within(ctx.task.part(params.part).tolerances):
+        tol = success_tolerances(ctx.task.part(params.part).tolerances, ctx.world)
+        if params.part not in ctx.world.state.done or not err.within(tol):
             return [Violation("not_inserted", f"{params.part}: {err.remaining * 1e3:.1f} mm short, "
                                               f"{err.lateral * 1e3:.1f} mm off, {np.degrees(err.angle):.1f} deg")]
         return []
@@ -190,8 +191,13 @@ class InsertSkill:
                                    remaining=err.remaining, lateral=err.lateral, angle=err.angle)
                     if params.release:
                         yield from self._release(ctx, params)
-                        # Look again: a part can come out with the fingers (stool_pd trials 9
-                        # and 18: a foot lifted 25 mm off its leg on the retreat, still booked).
+                    if params.release and ctx.world.source == "ground_truth":
+                        # Look again: a part can come out after the release (stool trials 9
+                        # and 18: a foot sprang 25 mm off its leg, still booked). Only where the
+                        # world model can tell: a camera cannot see how deep a prism sits in its
+                        # socket (the visible part slides along the axis unobserved), and its
+                        # re-estimates called seated legs "pulled out" (13 of 20 beam_perception
+                        # trials); with perception the booking stands.
                         ctx.world.refresh([params.part])
                         after = self._true_error(ctx, params.part)
                         if not after.within(tol):
