@@ -29,6 +29,7 @@ from arch_bt.backends.pybullet import PyBulletBackend
 from arch_bt.cad.registry import CAD_KINDS, build_part
 from arch_bt.geometry import Pose, rpy_to_quat
 from arch_bt.tasks import TaskSpec, load_task
+from arch_bt.world import AssemblyState, GroundTruthWorld
 from skills.insert.controller import (ACTION_DIM, ControllerConfig, TwistController, compose_action,
                                      make_base, rotvec_to_matrix)
 from skills.insert.observation import (OBS_DIM, InsertFrames, build_observation, insertion_error,
@@ -324,36 +325,20 @@ class InsertEnv(gym.Env):
                          physicsClientId=cid)
 
 
-class EnvWorld:
+class EnvWorld(GroundTruthWorld):
     """Ground-truth world model of an :class:`InsertEnv` episode (for running the INSERT skill
     inside it): the receptacle's name maps to whichever clearance build is active."""
 
-    source = "ground_truth"
-
     def __init__(self, env: InsertEnv):
-        from arch_bt.world import AssemblyState
-
-        self._env = env
         task = env.task
-        self.state = AssemblyState(done=set(task.prerequisites(env.part)), held=env.part)
+        super().__init__(env.backend, AssemblyState(done=set(task.prerequisites(env.part)),
+                                                    held=env.part))
+        self._env = env
 
     def part_pose(self, name: str) -> Pose:
         if name == self._env.task.part(self._env.part).goal.receptacle:
             name = self._env._active
         return self._env.backend.body_pose(name)
-
-    def refresh(self, names=None) -> None:
-        return None
-
-    def seen(self, name: str) -> bool:
-        return True
-
-    def grasped(self, name: str, tcp_from_part: Pose) -> None:
-        self.state.held = name
-
-    @property
-    def held_pose_uncertainty(self) -> tuple[float, float]:
-        return 0.0, 0.0
 
 
 def make_env(config: InsertEnvConfig | None = None, seed: int | None = None):
