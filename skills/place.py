@@ -106,8 +106,14 @@ class Place:
         every decision while the part is held, so the search is remembered for the world state
         it was made in (part poses, in-hand transform and arm configuration, to 1 mm / 0.01)."""
         world, task, be = ctx.world, ctx.task, ctx.backend
-        others = [n for n in task.movable_parts if n != params.part]
-        poses = {n: world.part_pose(n) for n in others}
+        poses = {}
+        for n in task.movable_parts:
+            if n != params.part:
+                try:
+                    poses[n] = world.part_pose(n)
+                except LookupError:  # a part perception has never seen is nowhere to avoid
+                    continue
+        others = list(poses)
         key = (params.part, _key(mo.tcp_from_held), tuple(_key(poses[n]) for n in others),
                tuple(np.round(be.joint_positions(), 2).tolist()), params.approach,
                params.clearance)
