@@ -32,6 +32,11 @@ from skills.place import Place
 PLACE_APPROACH = 0.05  # m above the fixture pose that the planned move goes to
 
 
+def _place_clearance(params) -> float:
+    """How far above the fixture pose PLACE checks the held peg (its release height, plus 4 mm)."""
+    return params.drop + 0.004
+
+
 def fixture_pose(ctx) -> Pose:
     for n in ctx.task.fixed_parts:
         if ctx.task.part(n).pose_anchor == "fixture":
@@ -103,7 +108,7 @@ class Reorient:
         stand = self.stand_pose(ctx, params, mo.tcp_from_held)
         # the held peg's axis must point down: choose the in-hand flip that makes part z up
         r = yield from Place().execute(ctx, Place.Params(params.part, stand, approach=PLACE_APPROACH,
-                                                         clearance=params.drop + 0.004,
+                                                         clearance=_place_clearance(params),
                                                          tol_pos=0.02, tol_rot_deg=20.0))
         if not r.ok:
             return SkillResult.failure(r.reason, f"placing into the fixture: {r.message}", **dict(r.details))
@@ -125,7 +130,7 @@ class Reorient:
         target = self.stand_pose(ctx, params, tcp_from_part) @ tcp_from_part.inverse()
         mo.attach(params.part, tcp_from_part)
         try:
-            for dz in (PLACE_APPROACH, params.drop + 0.004):
+            for dz in (PLACE_APPROACH, _place_clearance(params)):
                 up = Pose(tuple((target.p + [0.0, 0.0, dz]).tolist()), target.orientation)
                 ans = mo.ik(ctx.backend, up)
                 if not ans.ok:
