@@ -122,14 +122,14 @@ class Place:
             obstacles += [footprint(_vertices(task, n), task.fixed_pose(n))
                           for n in task.fixed_parts]
             region = task.workcell.grasp_region
-            reached: dict[int, tuple] = {}
+            reached: list[tuple] = []  # the accepted candidate's (TCP, arm above): the last one
 
             def reachable(pose: Pose) -> str:
                 r = self._reach(ctx, mo, pose, params)
                 if isinstance(r, Violation):  # the colliding pair says what is in the way
                     pair = r.message.rsplit(": ", 1)[-1] if r.reason == "collision" else ""
                     return f"{r.reason} ({pair})" if pair else r.reason
-                reached[id(pose)] = r
+                reached.append(r)
                 return ""
 
             grow = self.put_down.region_margin
@@ -140,7 +140,7 @@ class Place:
             if found is None:
                 self._memo[key] = (None, [Violation("no_put_down", f"put down {params.part}: {why}")])
             else:
-                self._memo[key] = ((found.pose, *reached[id(found.pose)]), [])
+                self._memo[key] = ((found.pose, *reached[-1]), [])
             if len(self._memo) > 16:
                 self._memo.pop(next(iter(self._memo)))
         return self._memo[key]
