@@ -32,6 +32,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--trials", type=int, default=None, help="override the suites' trial count")
     ap.add_argument("--out", type=Path, default=Path("results/suite_speed.json"))
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="keep each run's traces and results under KEEP/<suite>_w<workers> "
+                         "(default: a temporary folder, deleted)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     log.setLevel(logging.INFO)
@@ -43,8 +46,12 @@ def main() -> None:
             suite = dataclasses.replace(suite, trials=args.trials)
         for w in args.workers:
             with tempfile.TemporaryDirectory(prefix="suite_speed_") as tmp:
+                folder = Path(tmp) if args.keep is None else args.keep / f"{suite.name}_w{w}"
+                if folder.exists() and any(folder.iterdir()):
+                    raise SystemExit(f"{folder}: not empty (a timing run needs a fresh folder)")
+                folder.mkdir(parents=True, exist_ok=True)
                 t0 = time.perf_counter()
-                recs = run_suite(suite, Path(tmp), run_trial, workers=w, progress=False)
+                recs = run_suite(suite, folder, run_trial, workers=w, progress=False)
                 wall = time.perf_counter() - t0
             s = build_report(suite, recs, suite_parts(suite))["summary"]
             row = {"suite": suite.name, "workers": w, "trials": len(recs), "wall_s": wall,
@@ -56,10 +63,15 @@ def main() -> None:
             log.info("%s x%d workers: %d trials in %.0f s, sim/wall %.1f per worker, SR %.0f %%",
                      suite.name, w, len(recs), wall, row["sim_over_wall_per_worker"],
                      100 * row["sr"])
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"benchmark": "suite_speed", "machine": machine_info(),
-                                    "results": rows}, indent=2))
+            write(args.out, rows)  # after every run: a partial benchmark still leaves numbers
+    write(args.out, rows)
     log.info("wrote %s", args.out)
+
+
+def write(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"benchmark": "suite_speed", "machine": machine_info(),
+                                "results": rows}, indent=2))
 
 
 if __name__ == "__main__":
