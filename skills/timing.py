@@ -72,6 +72,15 @@ def _dedupe(path: np.ndarray) -> np.ndarray:
     return path[keep]
 
 
+def _quiet_toppra() -> None:
+    """toppra warns ("A numerical error occurs...", "Fail to parametrize path") on every path it
+    cannot parametrise; this module handles that case and logs it once in its own words (below),
+    so toppra's logger is lowered to errors, unless the application set its level itself."""
+    lg = logging.getLogger("toppra")
+    if lg.level == logging.NOTSET:
+        lg.setLevel(logging.ERROR)
+
+
 def time_optimal(path: np.ndarray, vmax, amax, dt: float, gridpoints: int | None = None) -> Trajectory:
     # ``gridpoints``: a uniform grid of that many intervals instead of toppra's proposal
     """TOPP-RA through the waypoints of ``path`` (a cubic spline, zero velocity at both ends),
@@ -80,6 +89,7 @@ def time_optimal(path: np.ndarray, vmax, amax, dt: float, gridpoints: int | None
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
+    _quiet_toppra()
     path, vmax, amax = _check_inputs(path, vmax, amax)
     path = _dedupe(path)
     if len(path) < 2:
