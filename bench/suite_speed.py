@@ -64,7 +64,6 @@ def main() -> None:
                      suite.name, w, len(recs), wall, row["sim_over_wall_per_worker"],
                      100 * row["sr"])
             write(args.out, rows)  # after every run: a partial benchmark still leaves numbers
-    write(args.out, rows)
     log.info("wrote %s", args.out)
 
 
