@@ -25,6 +25,13 @@ from arch_bt.errors import ArchError
 
 log = logging.getLogger(__name__)
 
+# toppra warns ("A numerical error occurs...", "Fail to parametrize path") on every path it cannot
+# parametrise; time_optimal handles that case and logs it once in its own words, so toppra's
+# logger is lowered to errors here, once (an application that sets toppra's level after
+# importing this module overrides it; one that set it before keeps its own).
+if logging.getLogger("toppra").level == logging.NOTSET:
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+
 
 class TimingError(ArchError):
     """Bad input to the time parametrisation (shapes, non-positive limits)."""
@@ -72,15 +79,6 @@ def _dedupe(path: np.ndarray) -> np.ndarray:
     return path[keep]
 
 
-def _quiet_toppra() -> None:
-    """toppra warns ("A numerical error occurs...", "Fail to parametrize path") on every path it
-    cannot parametrise; this module handles that case and logs it once in its own words (below),
-    so toppra's logger is lowered to errors, unless the application set its level itself."""
-    lg = logging.getLogger("toppra")
-    if lg.level == logging.NOTSET:
-        lg.setLevel(logging.ERROR)
-
-
 def time_optimal(path: np.ndarray, vmax, amax, dt: float, gridpoints: int | None = None) -> Trajectory:
     # ``gridpoints``: a uniform grid of that many intervals instead of toppra's proposal
     """TOPP-RA through the waypoints of ``path`` (a cubic spline, zero velocity at both ends),
@@ -89,7 +87,6 @@ def time_optimal(path: np.ndarray, vmax, amax, dt: float, gridpoints: int | None
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
-    _quiet_toppra()
     path, vmax, amax = _check_inputs(path, vmax, amax)
     path = _dedupe(path)
     if len(path) < 2:
