@@ -95,3 +95,23 @@ def test_everything_a_gripper_picks_fits_the_panda():
     for name in ["beam_leg", "beam_foot", "stool_leg", "stool_foot"]:
         assert getattr(furniture, name)().grasp_width <= 0.080
     assert furniture.beam_base().grasp_width is None
+
+
+@pytest.mark.parametrize("foot", [furniture.beam_foot, furniture.stool_foot])
+def test_a_foot_is_gripped_on_walls_that_are_each_one_full_height_piece(foot):
+    # the fingers hold a foot by two opposite walls (any two: a square foot is grasped at any
+    # quarter turn); a wall made of thin strips gives contact normals that hold a finger in
+    g = foot()
+    pieces = [np.asarray(c) for c in g.collision]
+    half = max(float(np.abs(c[:, :2]).max()) for c in pieces)
+    lo = min(float(c[:, 2].min()) for c in pieces)
+    hi = max(float(c[:, 2].max()) for c in pieces)
+    skin = furniture.WALL_SKIN_MM * 1e-3
+    for axis in (0, 1):
+        for side in (-1.0, 1.0):
+            on_wall = [c for c in pieces if np.isclose((side * c[:, axis]).max(), half)]
+            for c in on_wall:  # every piece the wall is made of: full height, not a thin strip
+                assert np.isclose(c[:, 2].min(), lo) and np.isclose(c[:, 2].max(), hi)
+                assert np.ptp(c[:, 0]) >= skin - 1e-9 and np.ptp(c[:, 1]) >= skin - 1e-9
+            # and one of them covers the wall between the neighbouring walls' slabs
+            assert max(np.ptp(c[:, 1 - axis]) for c in on_wall) >= 2 * (half - skin) - 1e-9

@@ -132,7 +132,8 @@ def _foot(
     outer = rectangle(size_mm, size_mm)
     hole = miter_offset(leg_section, clearance_mm)
     h = height_mm / 2
-    solids, collision, vol = _layers(outer, [hole], -h, h, -h + depth_mm, False)
+    solids, _, vol = _layers(outer, [hole], -h, h, -h + depth_mm, False)
+    collision = _gripped_block_pieces(size_mm, hole, -h, h, -h + depth_mm)
     opening = Pose((0.0, 0.0, -h * MM))
     return PartGeometry(
         name=name,
@@ -148,6 +149,37 @@ def _foot(
         z_symmetry_order=4,
         grasp_width=size_mm * MM,
     )
+
+
+#: Thickness of the outer-wall slabs of a part the gripper holds by its walls (see below).
+WALL_SKIN_MM = 3.0
+
+
+def _gripped_block_pieces(size_mm: float, hole: Polygon, z_lo: float, z_hi: float,
+                          z_split: float) -> tuple[np.ndarray, ...]:
+    """Collision pieces (metres) of a square block with a blind socket opening at ``z_lo``, for
+    a part held by its outer walls (a foot): four full-height wall slabs ``WALL_SKIN_MM`` thick,
+    the ring between them and the socket (convex strips, full height), and a plug over the
+    socket's bottom. The same solid as two stacked slabs, but every outer wall is one flat piece.
+
+    Why: the plain decomposition of the holed slab covers two of the walls with eight strips,
+    some 1.2 mm wide, with a seam to the solid slab above. Measured (Stool suite, trials 9 and
+    18): a finger pad pressing 1 mm into such strips gets contact normals along the strips'
+    slanted sides (the shortest way out of a thin piece), which hold the finger in: the gripper,
+    commanded open at its full 30 N, stayed at 53.6 mm against 29 N of contact force and the foot
+    left with the hand."""
+    t = WALL_SKIN_MM
+    half = size_mm / 2
+    if np.abs(hole).max() >= half - t:
+        raise GeometryError(f"socket ({2 * np.abs(hole).max():.1f} mm) leaves no room for "
+                            f"{t} mm walls in a {size_mm} mm block")
+    walls = [rectangle(t, size_mm, (-half + t / 2, 0.0)), rectangle(t, size_mm, (half - t / 2, 0.0)),
+             rectangle(size_mm - 2 * t, t, (0.0, -half + t / 2)),
+             rectangle(size_mm - 2 * t, t, (0.0, half - t / 2))]
+    ring = decompose_region(rectangle(size_mm - 2 * t, size_mm - 2 * t), [hole])
+    pieces = [convex_prism_vertices(q, z_lo, z_hi) for q in walls + ring]
+    pieces += [convex_prism_vertices(q, z_split, z_hi) for q in decompose_polygon(hole)]
+    return tuple(p * MM for p in pieces)
 
 
 def _square_leg_section(side_mm: float) -> Polygon:
