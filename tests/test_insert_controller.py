@@ -74,11 +74,12 @@ def test_a_residual_is_added_and_the_command_stays_bounded():
 def test_free_motion_integrates_the_twist_in_the_goal_frame():
     be = FakeBackend()
     goal = Pose((0.5, 0.0, 0.1), tuple(np.array([0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4)])))  # yaw 90
-    ctl = TwistController(be, goal, Pose((0, 0, 0.07)), ControllerConfig())
+    cfg = ControllerConfig()
+    ctl = TwistController(be, goal, Pose((0, 0, 0.07)), cfg)
     assert ctl.apply(np.array([1.0, 0, 0, 0, 0, 0]), np.zeros(6))
     step = be.asked[-1].p - be.pose.p
-    # +x of g is +y of the world; 10 mm/s for 8 ms
-    assert np.allclose(step, [0.0, 0.010 * 0.008, 0.0], atol=1e-9)
+    # +x of g is +y of the world; full lateral speed for 8 ms
+    assert np.allclose(step, [0.0, cfg.max_linear_xy * 0.008, 0.0], atol=1e-9)
 
 
 def test_the_controller_refuses_to_push_into_a_contact_above_its_limit_and_backs_off():

@@ -130,3 +130,32 @@ def test_unknown_base_parameters_name_the_file_and_the_parameter(tmp_path):
                        meta={"base": "spiral", "base_params": {"pitchh": 0.001}})
     with pytest.raises(PolicyLoadError, match="odd.zip.*pitchh"):
         InsertPolicy.load(path)
+
+
+def test_a_checkpoint_runs_with_the_controller_it_was_trained_with(tmp_path):
+    from dataclasses import asdict
+
+    from skills.insert.controller import ControllerConfig
+    from skills.insert.scripted import SpiralConfig
+    from skills.insert.skill import InsertSkill
+
+    trained = asdict(ControllerConfig(max_linear_xy=0.004))
+    path = save_policy(_tiny_model(), np.zeros(OBS_DIM), np.ones(OBS_DIM), tmp_path / "c.zip",
+                       meta={"base": "spiral", "base_params": asdict(SpiralConfig()),
+                             "controller": trained})
+    skill = InsertSkill(checkpoint=path)
+    assert skill.controller_config == ControllerConfig(max_linear_xy=0.004)
+    # an explicit controller still overrides it
+    assert InsertSkill(checkpoint=path, controller=ControllerConfig()).controller_config == ControllerConfig()
+
+
+def test_a_bad_recorded_controller_names_the_file(tmp_path):
+    from dataclasses import asdict
+
+    from skills.insert.scripted import SpiralConfig
+
+    path = save_policy(_tiny_model(), np.zeros(OBS_DIM), np.ones(OBS_DIM), tmp_path / "bad.zip",
+                       meta={"base": "spiral", "base_params": asdict(SpiralConfig()),
+                             "controller": {"max_linear_xyz": 0.01}})
+    with pytest.raises(PolicyLoadError, match="bad.zip.*controller.*max_linear_xyz"):
+        InsertPolicy.load(path)

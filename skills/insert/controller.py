@@ -27,7 +27,10 @@ ACTION_DIM = 6  # (vx, vy, vz, wx, wy, wz) of the part tip in the goal frame, ea
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    max_linear_xy: float = 0.010  # m/s at |action| = 1
+    # m/s at |action| = 1. 30 mm/s: the spiral search covers three times the area per second of
+    # the 10 mm/s it had, and still catches the hole (Hexagon at 3 mm / 3 deg, 50 seeds, scripted:
+    # 84 % at 10 mm/s, 94 % at 20, 96 % at 30; star 80 / 90 / 92 %; 3prong 60 / 78 / 82 %)
+    max_linear_xy: float = 0.030
     max_linear_z: float = 0.030  # m/s
     max_angular: float = 0.10  # rad/s
     force_limit_xy: float = 10.0  # N, contact force above which no further push sideways

@@ -55,6 +55,9 @@ class InsertPolicy:
     residual: bool = True  # its output is added to the base controller's action
     base: str = "servo"  # which base (skills.insert.controller.make_base)
     base_params: dict | None = None  # its parameters, as trained
+    # the twist controller it was trained with (its speed limits scale every action); None for
+    # checkpoints from before it was recorded: they run with the current defaults
+    controller: dict | None = None
 
     @staticmethod
     def load(path: str | Path) -> "InsertPolicy":
@@ -99,8 +102,25 @@ class InsertPolicy:
             make_base(base, 0.016, meta.get("base_params"))
         except ValueError as e:
             raise PolicyLoadError(f"{path}: {e}") from None
+        controller = meta.get("controller")
+        if controller is not None:
+            from skills.insert.controller import ControllerConfig
+
+            try:
+                ControllerConfig(**controller)
+            except (TypeError, ValueError) as e:
+                raise PolicyLoadError(f"{path}: recorded controller configuration: {e}") from None
+        else:
+            log.warning("%s records no controller configuration: it runs with the current "
+                        "ControllerConfig defaults, which may not be what it was trained with", path)
         return InsertPolicy(path, model, mean, np.sqrt(var + EPS), meta, base=base,
-                            base_params=meta.get("base_params"))
+                            base_params=meta.get("base_params"), controller=controller)
+
+    def controller_config(self):
+        """The :class:`~skills.insert.controller.ControllerConfig` it was trained with."""
+        from skills.insert.controller import ControllerConfig
+
+        return ControllerConfig(**self.controller) if self.controller else ControllerConfig()
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         return np.clip((np.asarray(obs, float) - self.mean) / self.std, -CLIP_OBS, CLIP_OBS).astype(np.float32)

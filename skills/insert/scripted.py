@@ -33,7 +33,7 @@ class SpiralConfig:
     contact_force: float = 6.0  # N along g's z that means "on the surface"
     press_force: float = 6.0  # N the search presses with
     pitch: float = 0.0022  # m between spiral turns (below twice the per-side clearance)
-    speed: float = 0.010  # m/s along the spiral (the controller's lateral speed limit)
+    speed: float = 0.030  # m/s along the spiral (the controller's lateral speed limit)
     max_radius: float = 0.006  # m
     drop: float = 0.0015  # m below the contact height that means "in the hole"
     stall_s: float = 0.4  # s without descending under force in *insert* -> back to search

@@ -108,7 +108,10 @@ class InsertSkill:
 
             strategy = InsertPolicy.load(checkpoint)
         self.strategy = strategy
-        self.controller_config = controller or ControllerConfig()
+        # a trained policy runs with the controller it was trained with (its speed limits scale
+        # every action) unless the caller overrides it
+        recorded = getattr(strategy, "controller_config", None)
+        self.controller_config = controller or (recorded() if callable(recorded) else ControllerConfig())
         self.action_repeat = action_repeat
 
     # ------------------------------------------------------------------ conditions

@@ -99,8 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
 
     def export(path: Path, extra: dict) -> None:
-        save_policy(model, venv.obs_rms.mean, venv.obs_rms.var, path, meta={**extra, "base": cfg.base,
-                                                                        "base_params": base_params(cfg.base)})
+        save_policy(model, venv.obs_rms.mean, venv.obs_rms.var, path,
+                    meta={**extra, "base": cfg.base, "base_params": base_params(cfg.base),
+                          "controller": asdict(cfg.controller)})
 
     class Progress(BaseCallback):
         """Progress line, periodic evaluation (learning curve) and checkpoints."""
