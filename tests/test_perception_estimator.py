@@ -169,9 +169,11 @@ def test_perception_world_re_estimates_a_part_after_it_moved():
         before = world.part_pose("foot_1")
         assert world.part_pose("base") == task.fixed_pose("base")
         assert world.score()["foot_1"]["t_m"] < 3e-3
-        # a disturbance, by physics: shove the foot sideways (14 N for 10 ms, through the
-        # backend, which wakes a resting part) and let it settle
-        be.apply_force("foot_1", np.array([0.0, 14.0, 0.0]), 0.01)
+        # a disturbance, by physics: shove the foot sideways (8 N for 10 ms, through the
+        # backend, which wakes a resting part: it slides ~12 cm) and let it settle. (14 N slid
+        # it 36 cm, to where its view is flagged ambiguous, and a poor estimate rightly does
+        # not replace a good one: not what this test is about.)
+        be.apply_force("foot_1", np.array([0.0, 8.0, 0.0]), 0.01)
         be.step(110)
         moved = be.body_pose("foot_1").distance_to(before)[0]
         assert moved > 0.01
