@@ -55,9 +55,10 @@ class InsertPolicy:
     residual: bool = True  # its output is added to the base controller's action
     base: str = "servo"  # which base (skills.insert.controller.make_base)
     base_params: dict | None = None  # its parameters, as trained
-    # the twist controller it was trained with (its speed limits scale every action); None for
-    # checkpoints from before it was recorded: they run with the current defaults
-    controller: dict | None = None
+    # the twist controller it was trained with (a ControllerConfig, validated at load: its speed
+    # limits scale every action); None for checkpoints from before it was recorded: they run
+    # with the current defaults
+    controller: object | None = None
 
     @staticmethod
     def load(path: str | Path) -> "InsertPolicy":
@@ -107,7 +108,7 @@ class InsertPolicy:
             from skills.insert.controller import ControllerConfig
 
             try:
-                ControllerConfig(**controller)
+                controller = ControllerConfig(**controller)
             except (TypeError, ValueError) as e:
                 raise PolicyLoadError(f"{path}: recorded controller configuration: {e}") from None
         else:
@@ -120,7 +121,7 @@ class InsertPolicy:
         """The :class:`~skills.insert.controller.ControllerConfig` it was trained with."""
         from skills.insert.controller import ControllerConfig
 
-        return ControllerConfig(**self.controller) if self.controller else ControllerConfig()
+        return self.controller if self.controller is not None else ControllerConfig()
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         return np.clip((np.asarray(obs, float) - self.mean) / self.std, -CLIP_OBS, CLIP_OBS).astype(np.float32)
