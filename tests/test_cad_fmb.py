@@ -112,6 +112,26 @@ def test_peg_sites_tip_and_grasp(shape):
     assert 0 < peg.grasp_width <= 0.08  # fits a Panda gripper
 
 
+@pytest.mark.parametrize("shape", FMB_SHAPES)
+def test_both_finger_pads_touch_a_peg_near_its_grasp_axis(shape):
+    """The fingers close along the grasp site's x axis; each pad's contact with the section
+    there lies within 5 mm of the axis (the 3prong closed along its own x touched two rounded
+    corners 8.7 mm off it, and the part turned in the grasp during INSERT's search)."""
+    peg = fmb_peg(shape)
+    site = peg.sites["grasp"]
+    z = site.p[2]
+    pts = np.concatenate([c for c in peg.collision if c[:, 2].min() <= z <= c[:, 2].max()])
+    closing = site.rotation[:2, 0]
+    along_pad = np.array([-closing[1], closing[0]])
+    xy = pts[:, :2] - site.p[:2]
+    for sign in (1.0, -1.0):
+        reach = sign * xy @ closing
+        touching = reach > reach.max() - 0.0005
+        lo, hi = np.sort(xy[touching] @ along_pad)[[0, -1]]  # the contact: a point or a flat face
+        assert max(0.0, lo, -hi) < 0.005
+    assert peg.grasp_width == pytest.approx(float(np.ptp(xy @ closing)), abs=1e-6)
+
+
 @pytest.mark.parametrize("shape", ["squarecircle", "doublesquare", "3prong"])
 def test_stepped_pegs_put_the_prongs_at_minus_z(shape):
     peg = fmb_peg(shape)

@@ -80,6 +80,11 @@ class PegSection:
     prong_fraction: float  # share of the length taken by the prongs (stepped pegs)
     z_symmetry_order: int
     flip_symmetric: bool
+    # The fingers close along the peg's x axis, or along y where x would put them on two
+    # rounded corners off the pad centres (the 3prong: along x they touch the base's two upper
+    # corners 8.7 mm off the grasp axis; along y one pad lies flat on the base's straight edge
+    # and the other on the opposite corner, both on the axis).
+    grasp_closing: str = "x"
 
 
 def _hexagon() -> PegSection:
@@ -158,7 +163,7 @@ def _3prong() -> PegSection:
     centres = np.array([[0.0, -hgt / 2], [side / 2, hgt / 2], [-side / 2, hgt / 2]])
     prongs = tuple(circle(prong_r, 12) + c for c in centres)
     base = rounded_convex(centres, base_r, 4)
-    return PegSection(prongs, base, 0.6, 3, False)
+    return PegSection(prongs, base, 0.6, 3, False, grasp_closing="y")
 
 
 _SECTIONS = {
@@ -221,9 +226,13 @@ def fmb_peg(shape: str, length_mm: float = 100.0) -> PartGeometry:
         solids.append(_scaled(extrude_region(sec.base, (), z_split, zhi, pieces=pieces)))
         collision += _prisms(pieces, z_split, zhi)
         vol += area(sec.base) * (zhi - z_split)
-        grasp_z, grasp_w = (z_split + zhi) / 2, extent(sec.base)[0]
+        grasp_z, grasp_section = (z_split + zhi) / 2, sec.base
     else:
-        grasp_z, grasp_w = length_mm / 4, extent(sec.profile[0])[0]  # centre of the upper half
+        grasp_z, grasp_section = length_mm / 4, sec.profile[0]  # centre of the upper half
+    axis = {"x": 0, "y": 1}[sec.grasp_closing]
+    grasp_w = extent(grasp_section)[axis]
+    # the grasp site's x axis is the closing direction (arch_bt.grasp): turned 90 deg for y
+    grasp_q = (0.0, 0.0, 0.0, 1.0) if axis == 0 else (0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5))
     return PartGeometry(
         name=f"fmb_{shape}",
         solids=tuple(solids),
@@ -231,7 +240,7 @@ def fmb_peg(shape: str, length_mm: float = 100.0) -> PartGeometry:
         analytic_volume=vol * MM**3,
         sites={
             "tip": Pose((0.0, 0.0, zlo * MM)),
-            "grasp": Pose((0.0, 0.0, grasp_z * MM)),
+            "grasp": Pose((0.0, 0.0, grasp_z * MM), grasp_q),
         },
         z_symmetry_order=sec.z_symmetry_order,
         flip_symmetric=sec.flip_symmetric,
