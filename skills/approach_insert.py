@@ -8,6 +8,12 @@ world model has for the held part (its estimate relative to the hand), so an off
 still brings the part's tip onto g's axis; if the part swung in the fingers during the transfer,
 up to ``ALIGN_TRIES`` straight-line corrections bring it back before the insertion starts.
 
+The planned transfer ends ``TRANSFER_ABOVE`` higher up g's axis and a straight descent along
+the axis follows. A plan straight to the pre-insert pose, only ``APPROACH_HEIGHT`` above the
+opening, swept the held part sideways over the neighbouring parts at that height: the plan was
+collision-free, the tracked motion was not (Beam trial 9: the last foot, 8 mm above its leg's
+top on a plan arriving at 0.6 m/s, caught the leg, turned 35 deg in the fingers and was lost).
+
 Which goal: a joint with rotational symmetry has several equally good goal yaws (six for the
 hexagon, any for a round leg). The one taken is the nearest to the part's yaw in the hand whose
 pre-insert and inserted arm configurations both stay ``CLEAR_OF_LIMITS`` from every joint
@@ -30,8 +36,11 @@ from skills.insert.skill import InsertParams, InsertSkill, estimated_goal, pre_i
 from skills.kinematics import CLEAR_OF_LIMITS
 from skills.motion import missing_services, plan_and_execute, services_of
 
-#: tip height above the opening at the end of the transfer (m)
+#: tip height above the opening at the pre-insert pose, where the insertion starts (m)
 APPROACH_HEIGHT = 0.008
+#: the planned transfer ends this much higher up g's axis; a straight descent follows (m)
+TRANSFER_ABOVE = 0.03
+DESCENT_SPEED = 0.05  # m/s
 #: after a failed insertion, back out to this far above the pre-insert pose (m)
 RETREAT_CLEARANCE = 0.02
 RETREAT_SPEED = 0.03  # m/s
@@ -97,19 +106,20 @@ class ApproachAndInsert:
         return best
 
     @staticmethod
-    def _pre_insert_for(ctx: Any, params: InsertParams, goal: Pose, tcp_from_part: Pose) -> Pose:
+    def _pre_insert_for(ctx: Any, params: InsertParams, goal: Pose, tcp_from_part: Pose,
+                        height: float = APPROACH_HEIGHT) -> Pose:
         depth = ctx.task.part(params.part).goal.depth
-        return goal @ Pose((0.0, 0.0, depth + APPROACH_HEIGHT)) @ tcp_from_part.inverse()
+        return goal @ Pose((0.0, 0.0, depth + height)) @ tcp_from_part.inverse()
 
-    def pre_insert_tcp(self, ctx: Any, params: InsertParams) -> Pose:
-        """TCP pose that puts the held part's tip APPROACH_HEIGHT above the estimated goal,
-        for the grasp the world model currently has (the part may have turned in the hand
-        during the transfer); the nominal grasp if the part is not booked as held."""
+    def pre_insert_tcp(self, ctx: Any, params: InsertParams, height: float = APPROACH_HEIGHT) -> Pose:
+        """TCP pose that puts the held part's tip ``height`` above the estimated goal's
+        opening, for the grasp the world model currently has (the part may have turned in the
+        hand during the transfer); the nominal grasp if the part is not booked as held."""
         goal = params.goal if params.goal is not None else estimated_goal(ctx, params.part)
         if ctx.world.state.held != params.part:
-            return pre_insert_tcp(ctx.task, params.part, goal, APPROACH_HEIGHT)
+            return pre_insert_tcp(ctx.task, params.part, goal, height)
         tcp_from_part = ctx.backend.ee_pose().inverse() @ ctx.world.part_pose(params.part)
-        return self._pre_insert_for(ctx, params, goal, tcp_from_part)
+        return self._pre_insert_for(ctx, params, goal, tcp_from_part, height)
 
     def _lost_grip(self, ctx: Any, params: InsertParams) -> bool:
         """The part is booked as held but the fingers have closed past it: it slipped out.
@@ -155,8 +165,7 @@ class ApproachAndInsert:
                 # a planner would start in contact.
                 yield from linear(be, target, speed=RETREAT_SPEED)
             else:
-                ans = services_of(ctx).ik(be, target)
-                moved = yield from plan_and_execute(ctx, ans.solutions)
+                moved = yield from self._transfer(ctx, params, target)
                 if not moved.ok:
                     return moved
             if self._lost_grip(ctx, params):  # it can also fall out during the transfer
@@ -172,6 +181,20 @@ class ApproachAndInsert:
             up = Pose((target.p + [0.0, 0.0, RETREAT_CLEARANCE]).tolist(), be.ee_pose().orientation)
             yield from linear(be, up, speed=RETREAT_SPEED)
         return result
+
+    def _transfer(self, ctx: Any, params: InsertParams, target: Pose):
+        """Planned motion to ``TRANSFER_ABOVE`` over the pre-insert pose ``target``, then
+        straight down g's axis to it; straight to ``target`` where the pose above has no
+        collision-free IK (the arm's reach)."""
+        mo, be = services_of(ctx), ctx.backend
+        above = mo.ik(be, self.pre_insert_tcp(ctx, params, APPROACH_HEIGHT + TRANSFER_ABOVE))
+        if not above.ok:
+            return (yield from plan_and_execute(ctx, mo.ik(be, target).solutions))
+        moved = yield from plan_and_execute(ctx, above.solutions)
+        if moved.ok:
+            # the pre-insert pose again, for the grasp as it is now (it can shift in transfer)
+            yield from linear(be, self.pre_insert_tcp(ctx, params), speed=DESCENT_SPEED)
+        return moved
 
     @staticmethod
     def _slipped(ctx: Any, params: InsertParams) -> SkillResult:

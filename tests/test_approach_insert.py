@@ -1,0 +1,77 @@
+"""INSERT's transfer: a planned motion to above the pre-insert pose, then straight down g's axis.
+
+Set-up puts the part in the closed fingers (set-up only); everything after is physics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from arch_bt.geometry import Pose
+from arch_bt.grasp import part_in_tcp
+from arch_bt.skill import SkillResult, run_to_completion
+from arch_bt.tasks import load_task
+from arch_bt.tasks.restrict import restrict_task
+from arch_bt.world import GroundTruthWorld
+from skills.approach_insert import TRANSFER_ABOVE, ApproachAndInsert
+from skills.insert.scripted import ScriptedInsert
+from skills.insert.skill import InsertSkill
+from skills.motion import MotionContext, MotionServices
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.sim
+
+
+class StopAtInsertion(InsertSkill):
+    """The contact-rich half, replaced by a recorder: where the hand is when it would start."""
+
+    def __init__(self, tcp_log: list):
+        super().__init__(strategy=ScriptedInsert())
+        self.tcp_log = tcp_log
+        self.started_at: int | None = None
+
+    def execute(self, ctx, params):
+        self.started_at = len(self.tcp_log)
+        return SkillResult.failure("stopped", "test: stop where the insertion would start")
+        yield  # a generator, like every skill run
+
+
+def test_the_transfer_ends_above_the_hole_and_descends_along_g_axis(backend):
+    task = restrict_task(load_task(REPO / "tasks" / "beam.yaml"), ["leg_1"])
+    for name in task.fixed_parts:
+        backend.add_part(name, task.geometry(name), task.fixed_pose(name), fixed=True)
+    geom = task.geometry("leg_1")
+    backend.add_part("leg_1", geom, Pose((0.45, -0.3, 0.3)))  # moved into the hand below
+    backend.reset_robot(np.array(task.workcell.robot.home))
+    backend.spawn_in_hand("leg_1", part_in_tcp(geom.sites["grasp"]))
+    world = GroundTruthWorld(backend)
+    world.state.held = "leg_1"
+    ctx = MotionContext(backend, world, task, MotionServices.build(task))
+    tcps: list = []
+    inner = StopAtInsertion(tcps)
+    skill = ApproachAndInsert(inner)
+    params = skill.Params(part="leg_1")
+    assert skill.preconditions(ctx, params) == []
+
+    run = skill.execute(ctx, params)
+    try:
+        for _ in range(4000):
+            next(run)
+            backend.step()
+            tcps.append(backend.ee_pose().p.copy())
+    except StopIteration as stop:
+        assert stop.value.reason == "stopped"
+    assert inner.started_at is not None, "the insertion never started"
+
+    pre = skill.pre_insert_tcp(ctx, skill.Params(part="leg_1", goal=skill.choose_goal(ctx, params)))
+    up = pre.rotation @ np.array([0.0, 0.0, -1.0])  # the TCP's z points down g's axis
+    path = np.array(tcps[:inner.started_at]) - pre.p
+    height = path @ up  # above the pre-insert pose, along g's axis
+    lateral = np.linalg.norm(path - np.outer(height, up), axis=1)
+    top = np.nonzero(height > TRANSFER_ABOVE - 0.002)[0]
+    assert top.size, f"the hand never got {TRANSFER_ABOVE * 1e3:.0f} mm above the pre-insert pose"
+    descent = slice(top[-1], None)
+    assert lateral[descent].max() < 0.002  # straight down the axis from there
+    assert abs(height[-1]) < 0.002 and height[descent].min() > -0.002  # to the pre-insert pose
+
