@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 import time
 from dataclasses import replace
@@ -51,7 +52,7 @@ def run_case(case: dict, methods: list[str], noise_mm: float, seeds: list[int], 
     skills = {}
     for m in methods:
         skills[m] = InsertSkill(strategy=ScriptedInsert()) if m == "scripted" else InsertSkill(checkpoint=checkpoint)
-    res = {m: {"ok": 0, "n": 0, "failures": {}, "seconds": []} for m in methods}
+    res = {m: {"ok": 0, "n": 0, "failures": {}, "seconds": [], "outcomes": []} for m in methods}
     try:
         for s in seeds:
             for m in methods:
@@ -62,6 +63,7 @@ def run_case(case: dict, methods: list[str], noise_mm: float, seeds: list[int], 
                                       max_steps=int(timeout_s * 125) + 50)
                 d = res[m]
                 d["n"] += 1
+                d["outcomes"].append(int(r.ok))  # per seed, in seed order: paired comparisons
                 if r.ok:
                     d["ok"] += 1
                     d["seconds"].append(round(float(r.details["seconds"]), 3))
@@ -81,6 +83,41 @@ def run_case(case: dict, methods: list[str], noise_mm: float, seeds: list[int], 
 class _Ctx:
     def __init__(self, backend, world, task):
         self.backend, self.world, self.task = backend, world, task
+
+
+def mcnemar_p(b: int, c: int) -> float:
+    """Two-sided exact McNemar test: b and c are the discordant pairs (one method succeeded on
+    a seed, the other failed); under the null hypothesis each is Binomial(b + c, 1/2)."""
+    n = b + c
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, k) for k in range(min(b, c) + 1)) / 2.0 ** n
+    return min(1.0, 2.0 * tail)
+
+
+def paired_lines(rows: list[dict]) -> list[str]:
+    """Learned against scripted on the same seeds, where the goal error exceeds the clearance."""
+    out = []
+    for r in rows:
+        res = r["results"]
+        if not {"learned", "scripted"} <= set(res) or r["noise_mm"] <= r["clearance_mm"]:
+            continue
+        lo, so = res["learned"].get("outcomes"), res["scripted"].get("outcomes")
+        if not lo or not so or len(lo) != len(so):
+            continue
+        b = sum(1 for x, y in zip(lo, so) if x and not y)
+        c = sum(1 for x, y in zip(lo, so) if y and not x)
+        p = mcnemar_p(b, c)
+        verdict = "no significant difference" if p >= 0.05 else ("learned better" if b > c else "scripted better")
+        out.append(f"| {r['case']} | {r['noise_mm']:g} | {100 * res['learned']['rate']:.0f} | "
+                   f"{100 * res['scripted']['rate']:.0f} | {b} | {c} | {p:.3f} | {verdict} |")
+    if not out:
+        return []
+    return ["", "## Learned against scripted, paired by seed (goal error above the clearance)", "",
+            "b: seeds only the learned policy inserted; c: only the scripted baseline; p: two-sided "
+            "exact McNemar test on (b, c).", "",
+            "| joint | noise (mm, deg) | learned % | scripted % | b | c | p | at 5 % |",
+            "|---|---|---|---|---|---|---|---|", *out]
 
 
 def markdown(rows: list[dict], meta: dict) -> str:
@@ -113,6 +150,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
         lines.append(f"| {lab} | {clr} | " + " | ".join(cells) + " |")
     lines += ["", "Bold: learned beats scripted where the goal error exceeds the clearance. "
               "Failure reasons per cell are in the JSON."]
+    lines += paired_lines(rows)
     return "\n".join(lines) + "\n"
 
 
