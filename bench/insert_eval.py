@@ -39,7 +39,7 @@ def cases(selected: list[str] | None) -> list[dict]:
 
 
 def run_case(case: dict, methods: list[str], noise_mm: float, seeds: list[int], timeout_s: float,
-             checkpoint: str) -> dict:
+             checkpoint: str, by_kind: dict[str, str] | None = None) -> dict:
     from arch_bt.skill import run_to_completion
     from skills.insert.env import EnvWorld, InsertEnv, InsertEnvConfig, default_clearance_mm
     from skills.insert.scripted import ScriptedInsert
@@ -51,7 +51,8 @@ def run_case(case: dict, methods: list[str], noise_mm: float, seeds: list[int], 
     env = InsertEnv(cfg)
     skills = {}
     for m in methods:
-        skills[m] = InsertSkill(strategy=ScriptedInsert()) if m == "scripted" else InsertSkill(checkpoint=checkpoint)
+        skills[m] = (InsertSkill(strategy=ScriptedInsert()) if m == "scripted"
+                     else InsertSkill(checkpoint=checkpoint, by_cad_kind=by_kind))
     res = {m: {"ok": 0, "n": 0, "failures": {}, "seconds": [], "outcomes": []} for m in methods}
     try:
         for s in seeds:
@@ -78,6 +79,26 @@ def run_case(case: dict, methods: list[str], noise_mm: float, seeds: list[int], 
         del d["seconds"]
     return {"case": case["label"], "noise_mm": noise_mm, "noise_deg": noise_mm,
             "clearance_mm": clearance, "results": res}
+
+
+def parse_by_kind(items: list[str] | None) -> dict[str, str]:
+    """``--by-kind``: absent -> the library's routes; given empty -> none; ``KIND=ZIP`` pairs."""
+    if items is None:
+        from skills.library import LEARNED_BY_CAD_KIND
+
+        return {k: str(v) for k, v in LEARNED_BY_CAD_KIND.items()}
+    out = {}
+    for it in items:
+        kind, sep, path = it.partition("=")
+        if not sep or not kind or not path:
+            raise SystemExit(f"--by-kind: expected CAD_KIND=ZIP, got {it!r}")
+        out[kind] = path
+    return out
+
+
+def _rel(path: str | Path) -> str:
+    p = Path(path).resolve()
+    return str(p.relative_to(REPO)) if p.is_relative_to(REPO) else str(path)
 
 
 class _Ctx:
@@ -163,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cases", nargs="*", default=None, help="labels (fmb/hexagon) or groups (fmb, beam, fmb0.5)")
     ap.add_argument("--timeout", type=float, default=10.0, help="s per attempt")
     ap.add_argument("--checkpoint", default=str(REPO / "checkpoints" / "insert" / "insert_hexagon.zip"))
+    ap.add_argument("--by-kind", nargs="*", default=None, metavar="CAD_KIND=ZIP",
+                    help="learned: a policy per joint kind (default: the library's, "
+                         "skills.library.LEARNED_BY_CAD_KIND); none given: --checkpoint for every part")
     ap.add_argument("--out", default=str(REPO / "results" / "insert_eval.json"))
     ap.add_argument("--merge", nargs="+", default=None, help="combine these JSONs into --out instead")
     ap.add_argument("--sidecar", default=None, help="also record the summary in this checkpoint sidecar JSON")
@@ -188,13 +212,14 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(1)
         seeds = list(range(args.seed0, args.seed0 + args.trials))
         meta = {"command": command, "trials": args.trials, "seeds": [seeds[0], seeds[-1]],
-                "timeout_s": args.timeout, "checkpoint": str(Path(args.checkpoint).relative_to(REPO))
-                if Path(args.checkpoint).is_relative_to(REPO) else args.checkpoint}
+                "timeout_s": args.timeout, "checkpoint": _rel(args.checkpoint)}
+        by_kind = parse_by_kind(args.by_kind)
+        meta["by_cad_kind"] = {k: _rel(v) for k, v in by_kind.items()}
         doc = {"meta": meta, "rows": []}
         t0 = time.perf_counter()
         for case in cases(args.cases):
             for n in args.noise:
-                row = run_case(case, args.methods, n, seeds, args.timeout, args.checkpoint)
+                row = run_case(case, args.methods, n, seeds, args.timeout, args.checkpoint, by_kind)
                 doc["rows"].append(row)
                 log.info("%-20s %g mm: %s  (%.0f s)", row["case"], n,
                          {m: f"{100 * d['rate']:.0f}% {d['failures']}" for m, d in row["results"].items()},

@@ -27,10 +27,12 @@ import logging
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
+from arch_bt.cad.registry import CAD_KINDS
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
 from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
@@ -94,6 +96,15 @@ def pre_insert_tcp(task, part: str, goal: Pose, height: float = 0.008) -> Pose:
     return frames.tcp_for_part_pose(goal @ Pose((0.0, 0.0, frames.depth + height)))
 
 
+def _load_policy(source):
+    """A strategy object as given (it has ``act``), or the policy checkpoint at a path."""
+    if hasattr(source, "act"):
+        return source
+    from skills.insert.policy import InsertPolicy  # torch only when a policy is used
+
+    return InsertPolicy.load(source)
+
+
 class InsertSkill:
     """The INSERT primitive. ``strategy``: an object with ``act``, ``residual`` and optionally
     ``reset``; default: the shipped learned policy (loaded here, once)."""
@@ -102,17 +113,31 @@ class InsertSkill:
     Params: ClassVar[type] = InsertParams
 
     def __init__(self, strategy=None, checkpoint: str | Path = DEFAULT_CHECKPOINT,
-                 controller: ControllerConfig | None = None, action_repeat: int = 2):
-        if strategy is None:
-            from skills.insert.policy import InsertPolicy  # torch only when a policy is used
+                 controller: ControllerConfig | None = None, action_repeat: int = 2,
+                 by_cad_kind: Mapping[str, str | Path] | None = None):
+        """``by_cad_kind``: a policy per joint kind, keyed by the held part's CAD kind
+        (``beam_foot``: a socket pushed over a leg's top); any other part uses ``strategy`` /
+        ``checkpoint``. Each checkpoint is loaded here, once."""
+        self.strategy = _load_policy(checkpoint if strategy is None else strategy)
+        strategy = self.strategy
+        self._controller_override = controller
+        self.controller_config = self._controller_for(strategy)
+        unknown = sorted(set(by_cad_kind or {}) - set(CAD_KINDS))
+        if unknown:
+            raise ValueError(f"INSERT by_cad_kind: unknown CAD kind(s) {', '.join(unknown)}; "
+                             f"known: {', '.join(sorted(CAD_KINDS))}")
+        self.by_cad_kind = {str(k): _load_policy(v) for k, v in (by_cad_kind or {}).items()}
+        self.action_repeat = action_repeat
 
-            strategy = InsertPolicy.load(checkpoint)
-        self.strategy = strategy
+    def _controller_for(self, strategy) -> ControllerConfig:
         # a trained policy runs with the controller it was trained with (its speed limits scale
         # every action) unless the caller overrides it
         recorded = getattr(strategy, "controller_config", None)
-        self.controller_config = controller or (recorded() if callable(recorded) else ControllerConfig())
-        self.action_repeat = action_repeat
+        return self._controller_override or (recorded() if callable(recorded) else ControllerConfig())
+
+    def strategy_for(self, task, part: str):
+        """The strategy that inserts ``part``: its CAD kind's policy, else the default."""
+        return self.by_cad_kind.get(task.part(part).cad.kind, self.strategy)
 
     # ------------------------------------------------------------------ conditions
     def preconditions(self, ctx: SkillContext, params: InsertParams) -> list[Violation]:
@@ -154,13 +179,14 @@ class InsertSkill:
         be, task = ctx.backend, ctx.task
         tol = success_tolerances(task.part(params.part).tolerances, ctx.world)
         frames = self._frames(ctx, params)
-        ctl = TwistController(be, frames.goal, frames.tcp_from_tip, self.controller_config)
-        if hasattr(self.strategy, "reset"):
-            self.strategy.reset()
+        strategy = self.strategy_for(task, params.part)
+        ctl = TwistController(be, frames.goal, frames.tcp_from_tip, self._controller_for(strategy))
+        if hasattr(strategy, "reset"):
+            strategy.reset()
         base = None
-        if self.strategy.residual:  # a residual policy runs on top of the base it was trained on
-            base = make_base(self.strategy.base, be.control_dt * self.action_repeat,
-                             getattr(self.strategy, "base_params", None))
+        if strategy.residual:  # a residual policy runs on top of the base it was trained on
+            base = make_base(strategy.base, be.control_dt * self.action_repeat,
+                             getattr(strategy, "base_params", None))
             base.reset()
         grasp_width = be.gripper_width()
         steps_max = int(round(params.timeout_s / be.control_dt))
@@ -212,7 +238,7 @@ class InsertSkill:
                     return SkillResult.success(f"{params.part} inserted in {k * be.control_dt:.2f} s", **details)
                 if k % self.action_repeat == 0:
                     obs = build_observation(be, frames, w, prev)
-                    a = self.strategy.act(obs)
+                    a = strategy.act(obs)
                     cmd = compose_action(base.act(obs), a) if base is not None else np.clip(a, -1, 1)
                     prev = cmd
                 if not ctl.apply(cmd, np.concatenate([frames.goal.rotation.T @ w[:3],
