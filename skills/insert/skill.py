@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -119,9 +119,8 @@ class InsertSkill:
         (``beam_foot``: a socket pushed over a leg's top); any other part uses ``strategy`` /
         ``checkpoint``. Each checkpoint is loaded here, once."""
         self.strategy = _load_policy(checkpoint if strategy is None else strategy)
-        strategy = self.strategy
         self._controller_override = controller
-        self.controller_config = self._controller_for(strategy)
+        self.controller_config = self._controller_for(self.strategy)
         unknown = sorted(set(by_cad_kind or {}) - set(CAD_KINDS))
         if unknown:
             raise ValueError(f"INSERT by_cad_kind: unknown CAD kind(s) {', '.join(unknown)}; "
