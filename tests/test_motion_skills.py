@@ -89,12 +89,13 @@ def test_unreachable_goal_is_no_ik_within_50_ms(scene_ctx):
     for goal in (Pose.from_xyz_rpy((1.4, 0.0, 0.2), DOWN),  # beyond reach
                  Pose.from_xyz_rpy((0.0, 0.0, 1.15), DOWN)):  # at the edge, no IK
         steps = scene.backend.step_count
-        # CPU time of this process: the budget is the skill's work, not how busy the machine is
-        # (wall time flaked when the 2 cores ran other jobs)
-        t0 = time.process_time()
+        # CPU time of this thread: the budget is the skill's work, not how busy the machine is
+        # (wall time flaked when the 2 cores ran other jobs) nor what idle worker threads of
+        # libraries loaded by earlier tests spend (process time read 57-71 ms after a PPO load)
+        t0 = time.thread_time()
         run = Move().execute(ctx, Move.Params(goal))
         r = run_to_completion(run, scene.backend, 10)
-        assert time.process_time() - t0 < 0.05
+        assert time.thread_time() - t0 < 0.05
         assert r.outcome is Outcome.FAILURE and r.reason == "no_ik", r.message
         assert scene.backend.step_count == steps  # refused before any motion
 
