@@ -390,6 +390,7 @@ class PyBulletBackend:
         q = np.array(self.joint_positions() if seed is None else seed, dtype=float)
         lo, hi = np.array(r.joint_lower), np.array(r.joint_upper)
         result = None
+        err_before = np.inf
         try:
             for _ in range(iterations):
                 self._set_arm(q)
@@ -402,6 +403,12 @@ class PyBulletBackend:
                 dt, dr = self.ee_pose().distance_to(pose)
                 if dt < tol_pos and dr < tol_rot:
                     break
+                # a repeat that gains under 1 % has stalled (out of reach, or a local minimum):
+                # more repeats from here give the same answer, so the caller's next seed is due
+                err = dt / tol_pos + dr / tol_rot
+                if err > 0.99 * err_before:
+                    break
+                err_before = err
             self._set_arm(q)
             dt, dr = self.ee_pose().distance_to(pose)
             if dt < tol_pos and dr < tol_rot and np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6):
