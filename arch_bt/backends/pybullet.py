@@ -403,10 +403,13 @@ class PyBulletBackend:
                 dt, dr = self.ee_pose().distance_to(pose)
                 if dt < tol_pos and dr < tol_rot:
                     break
-                # a repeat that gains under 1 % has stalled (out of reach, or a local minimum):
-                # more repeats from here give the same answer, so the caller's next seed is due
+                # over 100x the tolerance away and a repeat gains under 1 %: the target is out of
+                # reach from this seed (at that pace it would not get there in the repeats left;
+                # measured: repeats return the same pose, 312 mm off, to 5 digits), so the
+                # caller's next seed is due. Near the tolerance slow progress goes on: callers
+                # rely on many repeats there
                 err = dt / tol_pos + dr / tol_rot
-                if err > 0.99 * err_before:
+                if err > 100.0 and err > 0.99 * err_before:
                     break
                 err_before = err
             self._set_arm(q)
