@@ -60,6 +60,26 @@ def test_ik_returns_none_for_an_unreachable_pose(backend):
     assert backend.solve_ik(Pose((1.5, 0.0, 0.3), DOWN)) is None
 
 
+def test_ik_gives_up_on_a_seed_once_its_repeats_stall_far_from_the_target(backend, monkeypatch):
+    import arch_bt.backends.pybullet as pb
+
+    calls = []
+    solver = pb.p.calculateInverseKinematics
+    monkeypatch.setattr(pb.p, "calculateInverseKinematics",
+                        lambda *a, **k: calls.append(1) or solver(*a, **k))
+    # straight above the base: inside the reach sphere, ~0.3 m from any pose the arm can take
+    assert backend.solve_ik(Pose((0.0, 0.0, 1.15), DOWN), iterations=50) is None
+    assert len(calls) <= 4  # not the 50 repeats asked for
+    calls.clear()
+    # reachable, but from home the damped IK gains slowly: the repeats go on until it is there
+    # (300 random reachable poses from home, 50 repeats: 167 solved with and without giving up,
+    # in the same numbers of repeats; the 50-repeat failures fell from 30 to 14)
+    target = Pose((0.636, 0.449, 0.095), (0.9072, 0.3795, -0.0036, 0.1817))
+    q = backend.solve_ik(target, iterations=50)
+    assert q is not None and backend.forward_kinematics(q).distance_to(target)[0] < 1e-4
+    assert len(calls) >= 10
+
+
 def test_friction_grasp_lifts_a_part_and_the_wrench_feels_its_weight(backend):
     peg = box_part([0.015, 0.015, 0.05])
     backend.add_part("peg", peg, Pose((0.5, -0.25, 0.0501)))
