@@ -15,6 +15,7 @@ from arch_bt.tasks import load_task
 from arch_bt.tasks.restrict import restrict_task
 from arch_bt.world import GroundTruthWorld
 from skills.approach_insert import TRANSFER_ABOVE, ApproachAndInsert
+from skills.kinematics import CLEAR_OF_LIMITS
 from skills.insert.scripted import ScriptedInsert
 from skills.insert.skill import InsertSkill
 from skills.motion import MotionContext, MotionServices
@@ -75,3 +76,30 @@ def test_the_transfer_ends_above_the_hole_and_descends_along_g_axis(backend):
     assert lateral[descent].max() < 0.002  # straight down the axis from there
     assert abs(height[-1]) < 0.002 and height[descent].min() > -0.002  # to the pre-insert pose
 
+
+
+def test_the_arm_arrives_at_the_insertion_with_the_wrist_clear_of_its_limits(backend):
+    """The goal yaw is chosen on the configurations the attempt goes through. Checking an IK
+    answer of its own for the pre-insert pose found a clear wrist on another branch of the
+    redundant arm, while the arm arrived with joint 7 at 0.10 rad from its limit from this start
+    (Stool trial 1's, foot_3 turned 1 rad in the hand) and the insertion ran into it (no_ik)."""
+    task = restrict_task(load_task(REPO / "tasks" / "stool.yaml"), ["leg_3", "foot_3"])
+    for name in task.fixed_parts:
+        backend.add_part(name, task.geometry(name), task.fixed_pose(name), fixed=True)
+    backend.add_part("leg_3", task.geometry("leg_3"), task.world_pose("leg_3"), fixed=True)
+    geom = task.geometry("foot_3")
+    backend.add_part("foot_3", geom, Pose((0.45, -0.3, 0.3)))  # moved into the hand below
+    backend.reset_robot(np.array([0.678, 1.041, -1.2, -1.969, 1.166, 2.076, 2.359]))
+    backend.spawn_in_hand("foot_3", part_in_tcp(geom.sites["grasp"]) @ Pose.from_xyz_rpy((0, 0, 0), (0, 0, 1.0)))
+    world = GroundTruthWorld(backend)
+    world.state.held = "foot_3"
+    world.state.mark_done("leg_3")
+    ctx = MotionContext(backend, world, task, MotionServices.build(task))
+    inner = StopAtInsertion([])
+    skill = ApproachAndInsert(inner)
+    params = skill.Params(part="foot_3")
+    assert skill.preconditions(ctx, params) == []
+    result = run_to_completion(skill.execute(ctx, params), backend, 4000)
+    assert result.reason == "stopped" and inner.started_at is not None
+    margin = ctx.motion.robot.limit_margin(backend.joint_positions())
+    assert margin.min() >= CLEAR_OF_LIMITS, np.round(margin, 3)
