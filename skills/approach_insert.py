@@ -18,9 +18,7 @@ Which goal: a joint with rotational symmetry has several equally good goal yaws 
 hexagon, any for a round leg). The one taken is the nearest to the part's yaw in the hand whose
 pre-insert and inserted arm configurations both stay ``CLEAR_OF_LIMITS`` from every joint
 limit, else the one farthest from the limits: the nearest alone left the wrist at its limit
-during the insertion on some FMB and Stool grasps (``no_ik`` mid-insertion). The configurations
-checked are those the attempt goes through (the transfer's end, then the servoed descent and
-insertion from there), not an IK answer of their own for the pre-insert pose.
+during the insertion on some FMB and Stool grasps (``no_ik`` mid-insertion).
 """
 
 from __future__ import annotations
@@ -93,41 +91,19 @@ class ApproachAndInsert:
         tcp_from_part = be.ee_pose().inverse() @ ctx.world.part_pose(params.part)
         best, best_margin = goal, -np.inf
         for g in symmetric_goals(goal, axis, order, yaw):
-            qs = self._arrival(ctx, params, g, tcp_from_part)
-            if qs is None:
+            pre = self._pre_insert_for(ctx, params, g, tcp_from_part)
+            ans = mo.ik(be, pre, max_solutions=1)
+            if not ans.ok:
                 continue
-            margin = float(min(np.min(mo.robot.limit_margin(q)) for q in qs))
+            q_in = be.solve_ik(g @ tcp_from_part.inverse(), seed=ans.solutions[0])
+            if q_in is None:
+                continue
+            margin = float(min(np.min(mo.robot.limit_margin(q)) for q in (ans.solutions[0], q_in)))
             if margin >= CLEAR_OF_LIMITS:
                 return g
             if margin > best_margin:
                 best, best_margin = g, margin
         return best
-
-    def _arrival(self, ctx: Any, params: InsertParams, goal: Pose,
-                 tcp_from_part: Pose) -> list[np.ndarray] | None:
-        """The arm configurations an attempt at ``goal`` goes through, as :meth:`_transfer` and
-        the insertion will take them: the transfer's end (its first IK answer, the one planned to
-        first), the pre-insert pose reached by the straight descent from there, and the part
-        home (each seeded at the previous: the descent and the insertion are servoed, so the arm
-        stays on that branch). None where one has no IK. Checking a pre-insert IK answer of its
-        own instead found a clear wrist on another branch of the redundant arm while the arm
-        itself arrived with the wrist at its limit (Stool trial 1, foot_3: joint 7 -2.55 rad
-        checked, -2.89 at the start of the insertion; ``no_ik`` twice)."""
-        mo, be = services_of(ctx), ctx.backend
-        pre = self._pre_insert_for(ctx, params, goal, tcp_from_part)
-        above = mo.ik(be, self._pre_insert_for(ctx, params, goal, tcp_from_part,
-                                                APPROACH_HEIGHT + TRANSFER_ABOVE))
-        if above.ok:
-            q_pre = be.solve_ik(pre, seed=above.solutions[0])
-            qs = [above.solutions[0]]
-        else:
-            ans = mo.ik(be, pre)
-            q_pre = ans.solutions[0] if ans.ok else None
-            qs = []
-        if q_pre is None:
-            return None
-        q_in = be.solve_ik(goal @ tcp_from_part.inverse(), seed=q_pre)
-        return None if q_in is None else qs + [q_pre, q_in]
 
     @staticmethod
     def _pre_insert_for(ctx: Any, params: InsertParams, goal: Pose, tcp_from_part: Pose,
