@@ -307,6 +307,99 @@ def _run_suite(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --- demo ---------------------------------------------------------------------------------------
+def _demo_record_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("suite", type=Path, help="suite file: task, tree, seeds, faults, perception")
+    p.add_argument("--policy", default=None,
+                   help="demonstrator: oracle (privileged) or keyboard (a numeric menu on stdin); "
+                        "default: the suite's policy")
+    p.add_argument("--out", type=Path, required=True, help="demonstration file (.hdf5)")
+    p.add_argument("--trials", type=int, default=None, help="override the suite's trial count")
+    p.add_argument("--workers", type=int, default=1, help="parallel trial processes")
+    p.add_argument("--append", action="store_true", help="add the episodes to an existing file")
+    p.add_argument("--work", type=Path, default=None,
+                   help="folder for the trials' traces and records (default runs/demo_<suite>)")
+
+
+def _demo_record(args: argparse.Namespace) -> int:
+    import dataclasses
+    import logging
+
+    from arch_bt.demo.hdf5 import merge_demo_files, read_demos, summary_lines
+    from arch_bt.suite.episode import check_suite, run_trial
+    from arch_bt.suite.runner import run_suite
+    from arch_bt.suite.spec import PolicySpec, load_suite
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    suite = load_suite(args.suite)
+    if args.policy is not None:
+        suite = dataclasses.replace(suite, policy=PolicySpec(args.policy))
+    if args.trials is not None:
+        if args.trials < 1:
+            print("--trials must be at least 1", file=sys.stderr)
+            return EXIT_CONFIG
+        suite = dataclasses.replace(suite, trials=args.trials)
+    if suite.policy.name == "keyboard" and args.workers != 1:
+        print("--policy keyboard needs --workers 1 (one person, one terminal)", file=sys.stderr)
+        return EXIT_CONFIG
+    check_suite(suite)
+    suite = dataclasses.replace(suite, record=True)
+    work = args.work or Path("runs") / f"demo_{suite.name}"
+    records = run_suite(suite, work, run_trial, workers=args.workers)
+    crashed = [r for r in records if r.error]
+    for r in crashed:
+        print(f"trial {r.trial} (seed {r.seed}) crashed; not recorded:\n{r.error}",
+              file=sys.stderr)
+    files = [Path(r.extra["demo"]) for r in sorted(records, key=lambda r: r.trial)
+             if not r.error and "demo" in r.extra]
+    n = merge_demo_files(args.out, files, append=args.append)
+    print("\n".join(summary_lines(read_demos(args.out, lowdim=False))[:2]))
+    print(f"wrote {args.out}: {n} episodes")
+    return EXIT_OK if not crashed else EXIT_ERROR
+
+
+def _demo_show_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", type=Path, help="demonstration file (.hdf5)")
+
+
+def _demo_show(args: argparse.Namespace) -> int:
+    from arch_bt.demo.hdf5 import read_demos, summary_lines
+
+    print("\n".join(summary_lines(read_demos(args.file))))
+    return EXIT_OK
+
+
+DEMO_COMMANDS = {
+    "record": Command("record demonstrations (every arbiter decision, and the low-level stream) "
+                      "from a suite's trials into a robomimic-layout HDF5 file",
+                      _demo_record_args, _demo_record),
+    "show": Command("summarise each episode of a demonstration file: decisions, success, "
+                    "failures, recoveries", _demo_show_args, _demo_show),
+}
+
+
+# --- train (the learned arbiter: arch_dit, torch) -----------------------------------------------
+def _train_arbiter_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("data", type=Path, nargs="+", help="demonstration file(s) (.hdf5)")
+    p.add_argument("--out", type=Path, required=True, help="checkpoint (.pt); sidecar beside it")
+    p.add_argument("--config", type=Path, default=None, help="training config (YAML)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config value (e.g. --set epochs=200)")
+    p.add_argument("--logdir", type=Path, default=None, help="TensorBoard log folder")
+
+
+def _train_arbiter(args: argparse.Namespace) -> int:
+    from arch_dit.train import train_from_cli
+
+    return train_from_cli(args)
+
+
+TRAIN_COMMANDS = {
+    "arbiter": Command("train the DiT arbiter from demonstrations (fixed seed, deterministic)",
+                       _train_arbiter_args, _train_arbiter),
+}
+
+
 # --- perceive (perception/, imported lazily) -------------------------------------------------
 def _perceive_args(p: argparse.ArgumentParser) -> None:
     _task_file_arg(p)
@@ -326,6 +419,8 @@ COMMANDS: dict[str, Command | tuple[str, dict[str, Command]]] = {
     "task": ("task files", TASK_COMMANDS),
     "tree": ("behaviour-tree files", TREE_COMMANDS),
     "trace": ("episode traces", TRACE_COMMANDS),
+    "demo": ("demonstrations for the learned arbiter", DEMO_COMMANDS),
+    "train": ("train learned components", TRAIN_COMMANDS),
     "run": Command("run a scenario suite: trials in parallel, traces, JSON/Markdown/HTML report",
                    _run_args, _run_suite),
     "perceive": Command("render a task's scene, estimate every part's pose, draw them over the "

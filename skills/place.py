@@ -224,7 +224,8 @@ class Place:
             post = self.postconditions(ctx, params)
             if post:
                 return SkillResult.from_violations(post)
-            return SkillResult.success(f"placed {params.part}", contact=m.outcome.value)
+            return SkillResult.success(f"placed {params.part}", contact=m.outcome.value,
+                                       target=pose)
         finally:
             hold_position(be)
 

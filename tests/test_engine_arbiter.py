@@ -211,9 +211,9 @@ def test_keyboard_end_of_input_quits_cleanly(tmp_path):
 
 
 def test_unknown_policy_names_the_known_ones():
-    with pytest.raises(PolicyError, match="unknown policy 'dit'; expected one of: keyboard, "
+    with pytest.raises(PolicyError, match="unknown policy 'dti'; expected one of: dit, keyboard, "
                                           "oracle, random, scripted"):
-        make_policy("dit", None)
+        make_policy("dti", None)
 
 
 def test_an_arbiter_without_until_succeeds_with_its_first_successful_child(tmp_path):

@@ -28,7 +28,8 @@ from arch_bt.engine.context import Clock, EngineContext, EngineError, EventBus
 from arch_bt.engine.loader import load_tree
 from arch_bt.engine.nodes import ConditionLeaf, ForEach, PrimitiveLeaf, SimTimeout
 from arch_bt.engine.policies import (POLICIES, KeyboardPolicy, OraclePolicy, PolicyError,
-                                     RandomPolicy, ScriptedPolicy, make_policy)
+                                     PolicyInputs, PrivilegedAccess, RandomPolicy,
+                                     ScriptedPolicy, is_privileged, make_policy, policy_label)
 from arch_bt.engine.registry import TREE_SCHEMA, NodeRegistry
 from arch_bt.engine.runner import DEFAULT_HORIZON, EpisodeResult, run_episode
 from arch_bt.engine.spec import NodeSpec, TreeDef
@@ -57,7 +58,8 @@ __all__ = [
     "Arbiter", "ArbiterPolicy", "Clock", "ConditionLeaf", "ConditionRegistry", "DEFAULT_HORIZON",
     "Decision", "DecisionRecord", "Engine", "EngineContext", "EngineError", "EngineTree",
     "EpisodeResult", "EventBus", "ForEach", "KeyboardPolicy", "NodeRegistry", "NodeSpec",
-    "Observation", "Option", "OraclePolicy", "POLICIES", "PolicyError", "PrimitiveLeaf",
+    "Observation", "Option", "OraclePolicy", "POLICIES", "PolicyError", "PolicyInputs", "PrimitiveLeaf",
+    "PrivilegedAccess", "is_privileged", "policy_label",
     "RandomPolicy", "ScriptedPolicy", "SimTimeout", "TRACE_SCHEMA", "TREE_SCHEMA", "Trace",
     "TraceError", "TraceWriter", "TreeDef", "build_tree", "default_conditions",
     "default_node_registry", "insertion_error", "load_tree", "make_policy", "read_trace",

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import logging
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -32,6 +33,7 @@ import numpy as np
 import py_trees
 from py_trees import common
 
+from arch_bt.engine.conditions import goal_relative_to_receptacle
 from arch_bt.engine.nodes import ConditionLeaf, PrimitiveLeaf, Runtime
 from arch_bt.engine.refs import interpolate
 from arch_bt.geometry import Pose
@@ -64,12 +66,18 @@ class Option:
 @dataclass(frozen=True)
 class Decision:
     """A policy's answer. ``choice`` is an option key, or None to give up (``reason`` says why).
-    ``params`` may override the chosen option's arguments; ``scores`` are per option key."""
+    ``params`` may override the chosen option's arguments (values from the argument's domain);
+    ``skill_params`` sets continuous parameters of the chosen option's first primitive (fields
+    of its ``Params``, e.g. PLACE's ``pose``), checked for type when the decision is taken and
+    by the primitive's preconditions (reach, collision) before it runs; ``scores`` are per
+    option key."""
 
     choice: str | None
     params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     scores: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     reason: str = ""
+    skill_params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    info: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))  # for the trace
 
     @staticmethod
     def give_up(reason: str, scores: Mapping[str, float] | None = None) -> "Decision":
@@ -89,11 +97,16 @@ class DecisionRecord:
     outcome: str | None = None  # "success" | "failure" | "halted"
     reason: str = ""
     part: str | None = None  # the part the chosen option concerns, if any
+    skill_params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
 
 
 @dataclass(frozen=True)
 class Observation:
-    """What a policy sees: the robot's state and the world model's (estimated) part poses."""
+    """What a policy sees, and nothing more: proprioception (EE pose, gripper width, wrist
+    wrench), the world model's part poses (estimates when perception is on) and each part's
+    pose relative to its goal (the goal placed on the receptacle's estimate), the booked
+    held/done state, and what triggered the decision. Built by :func:`observe` from the world
+    model and the backend's proprioceptive sensors only; the decision history comes beside it."""
 
     tick: int
     time: float
@@ -105,6 +118,9 @@ class Observation:
     parts: Mapping[str, Pose]  # estimated poses of the task's movable parts
     trigger: str  # "start" | "after_success" | "after_failure"
     last_failure: str = ""  # reason of the failure that triggered this decision
+    #: each part's pose in its goal frame (goal^-1 @ pose; identity = assembled); a part whose
+    #: receptacle the world model has not seen is missing
+    goal_relative: Mapping[str, Pose] = field(default_factory=lambda: MappingProxyType({}))
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -138,11 +154,43 @@ def _why(option: Option) -> dict[str, str]:
 
 
 def observe(ctx: Any, trigger: str, last_failure: str = "") -> Observation:
-    be, world = ctx.backend, ctx.world
-    parts = {p: world.part_pose(p) for p in ctx.task.movable_parts}
+    """The observation of a decision: poses from the world model (never the backend's truth),
+    proprioception from the backend's arm, gripper and wrist sensors."""
+    be, world, task = ctx.backend, ctx.world, ctx.task
+    parts, rel = {}, {}
+    for p in task.movable_parts:
+        try:
+            parts[p] = world.part_pose(p)
+        except LookupError:  # perception has not seen it yet
+            continue
+    for p in parts:
+        try:
+            rel[p] = goal_relative_to_receptacle(task, world, p).inverse() @ parts[p]
+        except LookupError:
+            continue
     return Observation(ctx.clock.tick, ctx.clock.time, be.ee_pose(), float(be.gripper_width()),
                        np.asarray(be.wrench(), float), world.state.held,
-                       frozenset(world.state.done), MappingProxyType(parts), trigger, last_failure)
+                       frozenset(world.state.done), MappingProxyType(parts), trigger, last_failure,
+                       MappingProxyType(rel))
+
+
+def check_skill_params(entry: "PrimitiveLeaf", values: Mapping[str, Any]) -> str:
+    """Type check of a decision's continuous parameters against the primitive's ``Params``;
+    '' when they are acceptable (reach and collision are the preconditions' job)."""
+    fields = {f.name: f for f in dataclasses.fields(entry.skill.Params)}
+    for k, v in values.items():
+        if k not in fields:
+            return (f"invalid_params: {entry.skill_name} has no parameter {k!r}; parameters: "
+                    f"{', '.join(fields)}")
+        if k == "part":
+            return "invalid_params: the part is an argument of the option, not a parameter"
+        default = fields[k].default
+        if isinstance(default, (int, float)) and not isinstance(default, bool):
+            if not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+                return f"invalid_params: {entry.skill_name}.{k} must be a finite number, got {v!r}"
+        elif "Pose" in str(fields[k].type) and not isinstance(v, Pose):
+            return f"invalid_params: {entry.skill_name}.{k} must be a Pose, got {type(v).__name__}"
+    return ""
 
 
 # --- the node -----------------------------------------------------------------------------------
@@ -232,6 +280,9 @@ class Arbiter(py_trees.composites.Composite):
         if self.policy is None:
             self._fail("no_policy: no policy bound to arbiter slot " + repr(self.policy_slot))
             return False
+        for entry in self._entry:  # a past decision's parameters do not carry over
+            if entry is not None:
+                entry.param_overrides = {}
         options = self.options()
         obs = observe(ctx, trigger, last_failure)
         try:
@@ -253,6 +304,10 @@ class Arbiter(py_trees.composites.Composite):
                     problem = f"invalid_decision: {v!r} is not in the domain of {k!r}"
                 else:
                     args[k] = v
+            if not problem and decision.skill_params:
+                entry = self._entry[chosen.index]
+                problem = ("invalid_params: the option has no primitive to take parameters"
+                           if entry is None else check_skill_params(entry, decision.skill_params))
         ctx.events.emit(
             "decision", self, index=len(self.history), policy=getattr(self.policy, "name", "?"),
             trigger=trigger, last_failure=last_failure, observation=obs.summary(),
@@ -260,7 +315,9 @@ class Arbiter(py_trees.composites.Composite):
                       "violations": [v.reason for v in o.violations],
                       **_why(o)} for o in options],
             scores={k: round(float(s), 4) for k, s in decision.scores.items()},
-            choice=decision.choice, params=dict(args), reason=decision.reason or problem)
+            choice=decision.choice, params=dict(args),
+            skill_params=dict(decision.skill_params), policy_info=dict(decision.info),
+            reason=decision.reason or problem)
         if decision.choice is None:
             self._fail(f"policy_gave_up: {decision.reason or 'no reason given'}")
             return False
@@ -273,7 +330,13 @@ class Arbiter(py_trees.composites.Composite):
         part = args.get("part", chosen.part)
         self.history.append(DecisionRecord(len(self.history), ctx.clock.tick, self.name,
                                            chosen.key, chosen.skill, MappingProxyType(args),
-                                           part=part if isinstance(part, str) else None))
+                                           part=part if isinstance(part, str) else None,
+                                           skill_params=MappingProxyType(
+                                               dict(decision.skill_params))))
+        entry = self._entry[chosen.index]
+        if entry is not None:
+            # the chosen child's first primitive runs with them (its preconditions check them)
+            entry.param_overrides = dict(decision.skill_params)
         child = self.children[chosen.index]
         if child.status != Status.INVALID:
             child.stop(Status.INVALID)

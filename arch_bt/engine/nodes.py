@@ -123,10 +123,13 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
         self.last_result: SkillResult | None = None
         self.last_params: dict[str, Any] = {}
         self.steps = 0
+        #: continuous parameters an arbiter's decision set for the next run of this leaf
+        self.param_overrides: dict[str, Any] = {}
 
     # --- helpers used by the arbiter ---------------------------------------------------------
     def make_params(self, overrides: Mapping[str, str] | None = None) -> Any:
         values = self.resolved(overrides)
+        values.update(self.param_overrides)
         return self.skill.Params(**values)
 
     def feasibility(self, overrides: Mapping[str, str] | None = None) -> list[Violation]:

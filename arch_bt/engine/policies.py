@@ -1,8 +1,10 @@
 """Arbiter policies behind one interface (:class:`~arch_bt.engine.arbiter.ArbiterPolicy`).
 
-* ``oracle``: a scripted expert with privileged state (true poses and contacts from the
-  backend) and task knowledge; it recovers from failures by looking at what really happened.
-  The paper's Human Oracle upper bound.
+* ``oracle``: **privileged**: a scripted expert that reads the simulator's true poses and
+  contacts (and the task); it recovers from failures by looking at what really happened. The
+  paper's Human Oracle upper bound, labelled privileged in the registry and every report; the
+  only policy that is handed the simulator (:class:`PrivilegedAccess`).
+* ``dit``: the learned DiT arbiter (:mod:`arch_dit`), from a checkpoint.
 * ``scripted``: the fixed order of the task file (parts in dependency order, each part's
   shortest primitive path for its observed spawn orientation); repeats a failed step.
 * ``random``: a seeded uniform choice among the feasible options (sanity baseline).
@@ -10,6 +12,9 @@
   interface); reads from any text stream, so it is testable with a fake stdin.
 
 Make one with :func:`make_policy` (an explicit registry; an unknown name lists the known ones).
+Every policy but a privileged one is built from :class:`PolicyInputs` (the task and the seed)
+and sees the world only through each decision's observation (the world model's estimates and
+proprioception).
 """
 
 from __future__ import annotations
@@ -70,7 +75,8 @@ GRASP_FAILS_BEFORE_SWITCHING = 2  # failed GRASPs of a part before another ready
 
 
 class OraclePolicy:
-    """Privileged scripted expert. Each decision it looks at the *true* state:
+    """PRIVILEGED scripted expert (the paper's Human Oracle upper bound, not a method: it reads
+    the simulator). Each decision it looks at the *true* state:
 
     1. a part that is truly in place but still booked as held, or held while inserted, is
        released (RELEASE if the tree offers it);
@@ -89,9 +95,11 @@ class OraclePolicy:
 
     name = "oracle"
 
-    def __init__(self, ctx: Any, insert_retries: int = 2, put_downs: int = 2):
-        self.ctx, self.insert_retries, self.put_downs = ctx, insert_retries, put_downs
-        self._true = _TruePoses(ctx.backend)
+    privileged = True
+
+    def __init__(self, access: "PrivilegedAccess", insert_retries: int = 2, put_downs: int = 2):
+        self.ctx, self.insert_retries, self.put_downs = access, insert_retries, put_downs
+        self._true = _TruePoses(access.backend)
 
     def _held_truly(self, part: str) -> bool:
         be = self.ctx.backend
@@ -311,27 +319,75 @@ class KeyboardPolicy:
 
 # --- registry -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
+class PolicyInputs:
+    """What a policy is built with: the task (static: parts, goals, dependency graph) and the
+    episode seed. Nothing here reaches the simulator; the backend, the world model and the
+    skills' services are not part of it. A policy sees the world only through the
+    :class:`Observation` of each decision."""
+
+    task: Any
+    seed: int = 0
+
+
+class PrivilegedAccess:
+    """The simulator's truth, for the privileged oracle only (the paper's Human Oracle upper
+    bound): the backend's true poses and contacts, and the task. Handing this to a policy is
+    a labelled act: its registry entry says ``privileged=True`` and every report says so."""
+
+    def __init__(self, ctx: Any):
+        self.backend, self.task = ctx.backend, ctx.task
+
+
+@dataclass(frozen=True)
 class PolicyFactory:
     doc: str
-    make: Callable[..., Any]
+    make: Callable[..., Any]  # (PolicyInputs | PrivilegedAccess, **options) -> policy
+    privileged: bool = False  # True: reads the simulator's truth (an upper bound, not a method)
 
 
 POLICIES: dict[str, PolicyFactory] = {
-    "oracle": PolicyFactory("privileged scripted expert (upper bound)",
-                            lambda ctx, seed=0, **kw: OraclePolicy(ctx, **kw)),
+    "oracle": PolicyFactory("PRIVILEGED scripted expert: reads the simulator's true poses and "
+                            "contacts (the paper's Human Oracle upper bound)",
+                            lambda access, **kw: OraclePolicy(access, **kw), privileged=True),
     "scripted": PolicyFactory("fixed order from the task file",
-                              lambda ctx, seed=0, **kw: ScriptedPolicy(ctx.task, **kw)),
+                              lambda inputs, **kw: ScriptedPolicy(inputs.task, **kw)),
     "random": PolicyFactory("seeded uniform choice among feasible options",
-                            lambda ctx, seed=0, **kw: RandomPolicy(seed, **kw)),
+                            lambda inputs, **kw: RandomPolicy(inputs.seed, **kw)),
     "keyboard": PolicyFactory("a person chooses at the terminal",
-                              lambda ctx, seed=0, **kw: KeyboardPolicy(**kw)),
+                              lambda inputs, **kw: KeyboardPolicy(**kw)),
+    "dit": PolicyFactory("the learned DiT arbiter (arch_dit; options: checkpoint, ...)",
+                         lambda inputs, **kw: _make_dit(inputs, **kw)),
 }
 
 
+def _make_dit(inputs: PolicyInputs, **options: Any) -> Any:
+    from arch_dit.policy import DiTPolicy  # torch only when the learned arbiter is used
+
+    return DiTPolicy.from_options(inputs, **options)
+
+
+def is_privileged(name: str) -> bool:
+    f = POLICIES.get(name)
+    return bool(f and f.privileged)
+
+
+def policy_label(name: str) -> str:
+    """The policy's name as reports print it: privileged ones say so."""
+    return f"{name} [privileged: reads simulator truth]" if is_privileged(name) else name
+
+
 def make_policy(name: str, ctx: Any, seed: int = 0, **options: Any) -> Any:
+    """Build a registered policy. Only a ``privileged`` entry is handed the simulator (through
+    :class:`PrivilegedAccess`); every other policy gets :class:`PolicyInputs` and nothing
+    else, so it cannot read the backend's truth."""
     try:
         factory = POLICIES[name]
     except KeyError:
         raise PolicyError(f"unknown policy {name!r}; expected one of: "
                           f"{', '.join(sorted(POLICIES))}") from None
-    return factory.make(ctx, seed=seed, **options)
+    if factory.privileged:
+        return factory.make(PrivilegedAccess(ctx), **options)
+    try:
+        return factory.make(PolicyInputs(ctx.task, seed), **options)
+    except TypeError as e:
+        raise PolicyError(f"policy {name!r}: bad options {sorted(options)}: {e}") from None

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,9 +108,12 @@ class Tracer:
 def run_episode(tree: EngineTree, ctx: EngineContext,
                 policies: ArbiterPolicy | Mapping[str, ArbiterPolicy] | None = None, *,
                 horizon: int = DEFAULT_HORIZON, trace: TraceWriter | None = None,
-                snapshot_every: int = 125, **header: Any) -> EpisodeResult:
+                snapshot_every: int = 125, observers: Sequence[Callable[[], None]] = (),
+                **header: Any) -> EpisodeResult:
     """Bind ``tree`` to ``ctx`` and tick it to the end. ``header`` goes into the trace header
-    (seed, policy name, ...). The tree is shut down (anything running halted) at the end."""
+    (seed, policy name, ...); ``observers`` are called after every tick (a demonstration
+    recorder samples the robot there). The tree is shut down (anything running halted) at the
+    end."""
     tree.bind(ctx, policies)
     tracer = Tracer(trace, tree, ctx, snapshot_every)
     if "policy" not in header and policies is not None:
@@ -125,6 +128,8 @@ def run_episode(tree: EngineTree, ctx: EngineContext,
             for _ in root.tick():
                 pass
             tracer.after_tick()
+            for observe in observers:
+                observe()
             if root.status == Status.SUCCESS:
                 status = "success"
                 break

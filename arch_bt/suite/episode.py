@@ -63,13 +63,12 @@ class ListeningEvents:
 
     def emit(self, kind: str, node: Any, **data: Any) -> None:
         self._bus.emit(kind, node, **data)
-        if kind not in ("primitive_start", "primitive_end"):
-            return
         payload = dict(data)
+        payload["node_key"] = id(node)  # which node (arbiter, leaf) in this process
         if kind == "primitive_start":
             self._params[id(node)] = _params_dict(data.get("params"))
             payload["params"] = self._params[id(node)]
-        else:  # an end carries no params: take those of its start
+        elif kind == "primitive_end":  # an end carries no params: take those of its start
             payload["params"] = self._params.pop(id(node), {})
         for listener in self._listeners:
             listener.notify(kind, payload)
@@ -131,14 +130,27 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
         engine = Engine(skills)
         tree = engine.build(engine.load(suite.tree, task=task), task=task)
         clock = Clock(float(be.control_dt))
-        events = ListeningEvents(EventBus(clock), [backend, world])
-        ctx = EngineContext(backend, world, task, motion=MotionServices.build(task, seed=seed),
+        listeners: list[Any] = [backend, world]
+        recorder = None
+        robot: Any = backend
+        if suite.record:
+            from arch_bt.demo.recorder import CommandTap, DemoRecorder, tree_vocabulary
+
+            robot = CommandTap(backend, len(be.joint_positions()))
+            recorder = DemoRecorder(tree_vocabulary(tree, task), robot)
+            listeners.append(recorder)
+        events = ListeningEvents(EventBus(clock), listeners)
+        ctx = EngineContext(robot, world, task, motion=MotionServices.build(task, seed=seed),
                             clock=clock, events=events)  # type: ignore[arg-type]
         policy = make_policy(suite.policy.name, ctx, seed=seed, **suite.policy.options)
+        observers = []
+        if recorder is not None:
+            policy = recorder.wrap(policy)
+            observers.append(lambda: recorder.after_tick(clock.time))
         writer = TraceWriter.open(trace_path)
         try:
             result = run_episode(tree, ctx, policy, horizon=suite.horizon, trace=writer,
-                                 seed=seed, suite=suite.name, trial=i,
+                                 seed=seed, suite=suite.name, trial=i, observers=observers,
                                  placements={n: p.orientation for n, p in scene.placements.items()})
             writer.write({"type": "faults", "events": backend.log.events + world.log.events})
         finally:
@@ -154,6 +166,20 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
         shortest = task.total_shortest_path_length(
             {n: scene.placements[n].orientation for n in task.movable_parts})
         attempts = attempts_from_trace(trace)
+        extra_demo = {}
+        if recorder is not None:
+            from arch_bt.demo.hdf5 import write_demos
+            from arch_bt.engine.trace import code_version
+
+            demo_path = out / "demos" / f"trial_{i:04d}.hdf5"
+            ep = recorder.episode({
+                "seed": seed, "trial": i, "policy": suite.policy.name, "success": ok,
+                "truly_assembled": sorted(truly), "result_reason": result.reason,
+                "faults": backend.log.events + world.log.events, "suite": suite.name,
+                "perception": suite.perception})
+            write_demos(demo_path, [ep], {"task": task.name, "suite": suite.name,
+                                          "tree": str(suite.tree), "code": code_version()})
+            extra_demo = {"demo": str(demo_path)}
         return TrialRecord(
             trial=i, seed=seed, success=ok, shortest_path=shortest, attempts=attempts,
             failure_reasons=tuple(a.reason for a in attempts if not a.ok)
@@ -163,7 +189,8 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
             extra={"parts": list(task.movable_parts), "result_reason": result.reason,
                    "truly_assembled": sorted(truly),
                    "faults": backend.log.events + world.log.events,
-                   "orientations": {n: p.orientation for n, p in scene.placements.items()}},
+                   "orientations": {n: p.orientation for n, p in scene.placements.items()},
+                   **extra_demo},
         )
     finally:
         scene.close()

@@ -19,6 +19,7 @@ from arch_bt.suite.metrics import (TrialRecord, failure_counts, grasp_rate, inse
                                    success_rate, summarize)
 from arch_bt.suite.runner import record_to_json
 from arch_bt.suite.spec import SuiteSpec
+from arch_bt.engine.policies import is_privileged, policy_label
 
 
 def _pct(v: float | None) -> str:
@@ -45,7 +46,9 @@ def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequen
     s = summarize(records)
     return {
         "suite": {"name": suite.name, "file": suite.file, "task": str(suite.task),
-                  "tree": str(suite.tree), "policy": asdict(suite.policy),
+                  "tree": str(suite.tree), "policy": asdict(suite.policy)
+                  | {"label": policy_label(suite.policy.name),
+                     "privileged": is_privileged(suite.policy.name)},
                   "trials": suite.total_trials, "seed": suite.seed, "per_part": suite.per_part,
                   "perception": suite.perception, "faults": [asdict(f) for f in suite.faults]},
         "summary": asdict(s) | {"real_time_factor": s.real_time_factor},
@@ -83,7 +86,8 @@ def _tables(report: dict[str, Any]) -> list[tuple[str, list[list[str]]]]:
 
 def to_markdown(report: dict[str, Any]) -> str:
     lines = [f"# Suite {report['suite']['name']}", "",
-             f"policy `{report['suite']['policy']['name']}`, {report['suite']['trials']} trials, "
+             f"policy `{report['suite']['policy'].get('label', report['suite']['policy']['name'])}`, "
+             f"{report['suite']['trials']} trials, "
              f"seed {report['suite']['seed']}, perception "
              f"{'on' if report['suite']['perception'] else 'off (true poses)'}, "
              f"{len(report['suite']['faults'])} fault kinds", ""]

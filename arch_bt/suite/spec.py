@@ -14,6 +14,7 @@ horizon: 25000                       # control steps (200 s at 125 Hz)
 parts: [hexagon]                     # optional: only these movable parts are spawned
 per_part: false                      # true: `trials` trials for each part of `parts`, alone
 perception: {enabled: false}         # poses from the perception module when enabled
+record: false                        # true: each trial also writes its demonstration (HDF5)
 randomization:
   orientations: [upright]            # optional subset of each part's spawn orientations
   pose_noise: {translation_mm: 0.0, rotation_deg: 0.0}   # error added to the poses skills see
@@ -90,6 +91,7 @@ class SuiteSpec:
     description: str = ""
     per_part: bool = False
     insert: str = "learned"
+    record: bool = False  # write each trial's demonstration (arch_bt.demo) beside its trace
 
     @property
     def total_trials(self) -> int:
@@ -170,7 +172,7 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     root = Section.root(doc, issues)
     root.check_keys(required=["schema", "name", "task", "tree", "policy"],
                     optional=["description", "trials", "seed", "horizon", "parts", "per_part",
-                              "perception", "randomization", "faults", "insert"])
+                              "perception", "randomization", "faults", "insert", "record"])
     schema = root.string("schema", default=None)
     if schema is not None and schema != SCHEMA:
         root.error("schema", f"unsupported schema {schema!r}; expected {SCHEMA!r}")
@@ -247,4 +249,5 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
                      trials=trials, seed=seed, horizon=horizon, parts=parts,
                      perception=perception, randomization=rnd, faults=tuple(faults),
                      description=root.string("description", default=""), per_part=per_part,
-                     insert=insert or "learned")
+                     insert=insert or "learned",
+                     record=bool(root.boolean("record", default=False)))
