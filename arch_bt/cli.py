@@ -317,6 +317,8 @@ def _demo_record_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trials", type=int, default=None, help="override the suite's trial count")
     p.add_argument("--workers", type=int, default=1, help="parallel trial processes")
     p.add_argument("--append", action="store_true", help="add the episodes to an existing file")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the trials already finished in the work folder")
     p.add_argument("--work", type=Path, default=None,
                    help="folder for the trials' traces and records (default runs/demo_<suite>)")
 
@@ -345,7 +347,7 @@ def _demo_record(args: argparse.Namespace) -> int:
     check_suite(suite)
     suite = dataclasses.replace(suite, record=True)
     work = args.work or Path("runs") / f"demo_{suite.name}"
-    records = run_suite(suite, work, run_trial, workers=args.workers)
+    records = run_suite(suite, work, run_trial, workers=args.workers, resume=args.resume)
     crashed = [r for r in records if r.error]
     for r in crashed:
         print(f"trial {r.trial} (seed {r.seed}) crashed; not recorded:\n{r.error}",

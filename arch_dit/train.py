@@ -50,6 +50,7 @@ class TrainConfig:
     param_weight: float = 1.0
     demos: int = 0  # use this many demonstrations (0: all), half with a recovery where possible
     recovery_demos: bool = True  # False: only episodes without a failure (ablation)
+    only_successful: bool = True  # imitate only episodes that truly assembled the task
     val_episodes: int = 2  # held out for the validation accuracy
     refit_all: bool = True  # after validating, train again on every selected episode and ship it
     threads: int = 2
@@ -120,12 +121,16 @@ class TrainError(ArchError):
     """Demonstrations that cannot be trained on (none, mismatched vocabularies)."""
 
 
-def select_episodes(sets: list[DemoSet], n: int, recovery: bool) -> list[tuple[int, int]]:
+def select_episodes(sets: list[DemoSet], n: int, recovery: bool, only_successful: bool = True
+                    ) -> list[tuple[int, int]]:
     """(file, episode) pairs: ``n`` episodes (0 = all), alternating a recovery episode and a
-    clean one while both last (the paper's half-and-half), in file order."""
+    clean one while both last (the paper's half-and-half), in file order; with
+    ``only_successful``, episodes that did not truly assemble the task are left out."""
     rec, clean = [], []
     for f, ds in enumerate(sets):
         for k, ep in enumerate(ds.episodes):
+            if only_successful and not ep.attrs.get("success"):
+                continue
             (rec if int(ep.attrs.get("recoveries", 0)) > 0 else clean).append((f, k))
     if not recovery:
         rec = []
@@ -274,7 +279,7 @@ def train_arbiter(data: list[Path], out: Path, cfg: TrainConfig, logdir: Path | 
         raise TrainError(f"{cfg.task}: parts {tuple(task.order)} are not the demonstrations' "
                          f"{vocab.parts}")
     graph = TaskGraph.from_task(task, vocab.parts)
-    chosen = select_episodes(sets, cfg.demos, cfg.recovery_demos)
+    chosen = select_episodes(sets, cfg.demos, cfg.recovery_demos, cfg.only_successful)
     if not chosen:
         raise TrainError(f"{', '.join(map(str, data))}: no episodes to train on")
 

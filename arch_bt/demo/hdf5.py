@@ -92,6 +92,14 @@ def write_demos(path: str | Path, episodes: list[EpisodeDemo], file_attrs: dict[
         return _finish(f)
 
 
+def _lowdim_dataset(group: Any, key: str, v: np.ndarray) -> None:
+    """Low-level rows in float32 (sensor precision; the file stays small), time in float64."""
+    v = np.asarray(v)
+    if key != "t" and v.dtype == np.float64:
+        v = v.astype(np.float32)
+    group.create_dataset(key, data=v, compression="gzip", compression_opts=4)
+
+
 def _finish(f: Any) -> int:
     """Totals and masks after demos were added; returns the number of demos."""
     data = f["data"]
@@ -130,7 +138,14 @@ def merge_demo_files(out: str | Path, files: list[Path], append: bool = False) -
                 k = len([n for n in data if n.startswith("demo_")])
                 for name in sorted((n for n in sdata if n.startswith("demo_")),
                                    key=lambda s: int(s[5:])):
-                    src.copy(sdata[name], data, name=f"demo_{k}")
+                    dst = f"demo_{k}"
+                    src.copy(sdata[name], data, name=dst)
+                    low = data[dst]["lowdim"]
+                    for key in list(low):
+                        if key != "t" and low[key].dtype == np.float64:
+                            v = low[key][()]
+                            del low[key]
+                            _lowdim_dataset(low, key, v)
                     k += 1
         return _finish(f)
 
@@ -159,7 +174,7 @@ def _write_episode(g: Any, ep: EpisodeDemo) -> None:
         g.create_dataset(name, data=_str_array([getattr(s, name) for s in steps]))
     low = g.create_group("lowdim")
     for k, v in ep.lowdim.items():
-        low.create_dataset(k, data=v, compression="gzip", compression_opts=4)
+        _lowdim_dataset(low, k, v)
     failures = sum(1 for s in steps if s.outcome == 0)
     recoveries = sum(1 for a, b in zip(steps, steps[1:]) if a.outcome == 0 and b.outcome == 1)
     attrs = {**ep.attrs, "num_samples": T, "failures": failures, "recoveries": recoveries}

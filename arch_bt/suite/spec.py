@@ -191,7 +191,16 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
         if not isinstance(opts, dict):
             ps.error("options", "expected a mapping of policy options")
         elif pname is not None:
-            policy = PolicySpec(pname, dict(opts))
+            opts = dict(opts)
+            if "checkpoint" in opts:  # a learned policy's file, relative to this suite file
+                ck = opts["checkpoint"]
+                path = (base / str(ck)).resolve() if isinstance(ck, str) else None
+                if path is None or not path.is_file():
+                    ps.error(("options", "checkpoint"), f"checkpoint not found: {ck!r}"
+                             + (f" (resolved: {path})" if path else ""))
+                else:
+                    opts["checkpoint"] = str(path)
+            policy = PolicySpec(pname, opts)
     elif raw is not None:
         root.error("policy", "expected a policy name or {name, options}")
 

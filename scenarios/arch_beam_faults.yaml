@@ -1,0 +1,16 @@
+# ARCH on the Beam with injected faults (the faults of scenarios/beam_faults.yaml), learned DiT
+# arbiter, perception on. Same seeds as scenarios/arch_beam.yaml.
+schema: arch-bt/suite/1
+name: arch_beam_faults
+description: "5-part Beam, learned DiT arbiter, perception on, injected faults, 50 seeded trials"
+task: ../tasks/beam.yaml
+tree: ../tasks/trees/beam.yaml
+policy: {name: dit, options: {checkpoint: ../checkpoints/arbiter/beam.pt}}
+trials: 50
+seed: 1000
+horizon: 25000
+perception: {enabled: true}
+faults:
+  - {kind: grasp_slip, probability: 0.25}             # a grasp lets go right after succeeding
+  - {kind: push, after: "INSERT:leg_1", force_n: 12}   # someone bumps a part
+  - {kind: insert_fail, part: leg_2, attempts: 1}       # a bad goal estimate for one attempt
