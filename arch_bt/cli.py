@@ -347,6 +347,10 @@ def _demo_record(args: argparse.Namespace) -> int:
     check_suite(suite)
     suite = dataclasses.replace(suite, record=True)
     work = args.work or Path("runs") / f"demo_{suite.name}"
+    import signal
+
+    # a terminated recording stops its worker processes too (finished trials stay: --resume)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     records = run_suite(suite, work, run_trial, workers=args.workers, resume=args.resume)
     crashed = [r for r in records if r.error]
     for r in crashed:

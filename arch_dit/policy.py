@@ -36,7 +36,8 @@ class DiTPolicy:
     name = "dit"
 
     def __init__(self, loaded: LoadedArbiter, task: Any, mask: bool = True,
-                 params: str = "predicted", seed: int = 0, threads: int = 1):
+                 params: str = "predicted", seed: int = 0, threads: int = 1,
+                 min_param_samples: int = 5):
         if params not in ("predicted", "default"):
             raise PolicyError(f"dit: params must be 'predicted' or 'default', got {params!r}")
         self.loaded, self.model = loaded, loaded.model
@@ -45,6 +46,9 @@ class DiTPolicy:
         self.graph = TaskGraph.from_task(task, self.vocab.parts)
         self.seed = seed
         self.threads = threads
+        #: parameters are predicted only for skills the head saw this many examples of
+        self.min_param_samples = min_param_samples
+        self.param_samples = dict(loaded.train.get("param_samples") or {})
         self.latencies_ms: list[float] = []
         self._globs: dict[tuple[str, int], np.ndarray] = {}
         self._pending: np.ndarray | None = None
@@ -54,7 +58,8 @@ class DiTPolicy:
     @classmethod
     def from_options(cls, inputs: PolicyInputs, checkpoint: str | None = None,
                      mask: bool = True, params: str = "predicted",
-                     allow_other_task: bool = False, threads: int = 1) -> "DiTPolicy":
+                     allow_other_task: bool = False, threads: int = 1,
+                     min_param_samples: int = 5) -> "DiTPolicy":
         if not checkpoint:
             raise PolicyError("policy dit needs options: {checkpoint: PATH}")
         try:
@@ -69,7 +74,7 @@ class DiTPolicy:
             raise PolicyError(f"{checkpoint}: parts {loaded.vocab.parts} differ from task "
                               f"{task.name!r}'s {tuple(task.order)}")
         return cls(loaded, task, mask=bool(mask), params=params, seed=inputs.seed,
-                   threads=int(threads))
+                   threads=int(threads), min_param_samples=int(min_param_samples))
 
     # --- the interface ------------------------------------------------------------------------
     def decide(self, observation: Observation, options: Sequence[Option],
@@ -112,16 +117,34 @@ class DiTPolicy:
         skill_params: dict[str, Any] = {}
         info: dict[str, Any] = {"p": round(best_p, 4)}
         if best.skill in PARAM_SPACES and pi < n and best.part in observation.parts:
-            x = self._params(b, o, si, pi)
-            pose = decode_place_pose(x, observation.parts[best.part])
-            info["predicted_pose"] = [round(float(v), 4) for v in (*pose.position,
-                                                                   *pose.orientation)]
-            if self.params_mode == "predicted":
-                skill_params["pose"] = pose
+            why_default = self._why_default(best, history)
+            if why_default:
+                info["params"] = f"primitive's default: {why_default}"
+            else:
+                x = self._params(b, o, si, pi)
+                pose = decode_place_pose(x, observation.parts[best.part])
+                info["predicted_pose"] = [round(float(v), 4) for v in (*pose.position,
+                                                                       *pose.orientation)]
+                if self.params_mode == "predicted":
+                    skill_params["pose"] = pose
+                    info["params"] = "predicted"
         ms = (time.perf_counter() - t0) * 1000.0
         self.latencies_ms.append(ms)
         info["latency_ms"] = round(ms, 2)
         return Decision(best.key, {}, scores, f"dit p={best_p:.2f}", skill_params, info)
+
+    def _why_default(self, option: Option, history: Sequence[DecisionRecord]) -> str:
+        """Why this decision leaves the parameters to the primitive ('' to predict them)."""
+        if self.params_mode == "default":
+            return "params: default"
+        n = int(self.param_samples.get(option.skill or "", 0))
+        if n < self.min_param_samples:
+            return f"the head saw {n} {option.skill} examples (< {self.min_param_samples})"
+        last = history[-1] if history else None
+        if last is not None and last.choice == option.key and last.outcome == "failure" \
+                and last.skill_params:
+            return "the predicted parameters of the same option just failed"
+        return ""
 
     def _params(self, b: dict[str, torch.Tensor], o: torch.Tensor, si: int, pi: int
                 ) -> np.ndarray:

@@ -23,7 +23,7 @@ import torch
 import torch.nn.functional as F
 
 from arch_bt.demo.hdf5 import DemoSet, read_demos
-from arch_bt.demo.schema import Vocabulary
+from arch_bt.demo.schema import PARAM_SPACES, Vocabulary
 from arch_bt.errors import ArchError, ConfigError, ConfigIssue
 from arch_dit.checkpoint import save_checkpoint
 from arch_dit.dataset import Batch, episode_samples, to_batch
@@ -306,8 +306,13 @@ def train_arbiter(data: list[Path], out: Path, cfg: TrainConfig, logdir: Path | 
     wall = time.perf_counter() - t0
     names = lambda pairs: [f"{data[f].name}:{sets[f].episodes[k].name}"  # noqa: E731
                            for f, k in pairs]
+    shipped_b = batch(chosen) if cfg.refit_all and val_pairs else train_b
+    has = shipped_b.params_mask.any(1)
+    param_samples = {s: int((has & (shipped_b.skill == i)).sum())
+                     for i, s in enumerate(vocab.skills) if s in PARAM_SPACES}
     train_info = {"config": asdict(cfg), "episodes": names(chosen),
-                  "val_episodes": names(val_pairs), "metrics": metrics}
+                  "val_episodes": names(val_pairs), "metrics": metrics,
+                  "param_samples": param_samples}
     save_checkpoint(out, model, vocab, task.name, train_info)
     sidecar = {
         "command": command, "seed": cfg.seed, "task": task.name,
@@ -317,6 +322,7 @@ def train_arbiter(data: list[Path], out: Path, cfg: TrainConfig, logdir: Path | 
         "samples": {"train": len(train_b), "val": len(val_b) if val_b is not None else 0},
         "epochs": cfg.epochs, "config": asdict(cfg), "model": model.cfg.to_dict(),
         "parameters": sum(p.numel() for p in model.parameters()),
+        "param_samples": param_samples,
         "metrics": metrics, "curve": curve,
         "final_curve": final_curve if final_curve is not curve else [],
         "shipped": "refit on every selected episode" if cfg.refit_all and val_pairs

@@ -251,9 +251,10 @@ def test_the_engine_core_imports_no_simulator_learning_or_planning_library():
     import subprocess
     import sys
 
-    code = ("import sys, arch_bt.engine, arch_bt.engine.report; "
+    code = ("import sys, arch_bt.engine, arch_bt.engine.report, arch_bt.cli, arch_bt.suite.report, "
+            "arch_bt.demo.schema, arch_bt.demo.recorder, arch_bt.demo.hdf5; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
-            "('pybullet', 'torch', 'ompl', 'fcl', 'skills')))")
+            "('pybullet', 'torch', 'ompl', 'fcl', 'skills', 'arch_dit', 'h5py', 'diffusers')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=REPO)
     assert out.stdout.strip() == "[]"
