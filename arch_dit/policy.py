@@ -52,7 +52,6 @@ class DiTPolicy:
         self.latencies_ms: list[float] = []
         self._globs: dict[tuple[str, int], np.ndarray] = {}
         self._pending: np.ndarray | None = None
-        self._warned: set[str] = set()
         self._ddim: Any = None
 
     @classmethod
@@ -70,9 +69,14 @@ class DiTPolicy:
         if loaded.task != task.name and not allow_other_task:
             raise PolicyError(f"{checkpoint}: trained on task {loaded.task!r}, not "
                               f"{task.name!r} (allow_other_task: true runs it anyway)")
-        if loaded.task == task.name and loaded.vocab.parts != tuple(task.order):
-            raise PolicyError(f"{checkpoint}: parts {loaded.vocab.parts} differ from task "
-                              f"{task.name!r}'s {tuple(task.order)}")
+        unknown = [p for p in task.order if p not in loaded.vocab.parts]
+        if loaded.task == task.name and unknown and not allow_other_task:
+            # per-part tokens run any number of parts, but a part of the same task the
+            # checkpoint never saw is more likely a mix-up (a task file edited since)
+            raise PolicyError(f"{checkpoint}: task {task.name!r} has parts "
+                              f"{', '.join(unknown)} the checkpoint was not trained with "
+                              f"(trained: {', '.join(loaded.vocab.parts)}; allow_other_task: "
+                              "true runs it anyway)")
         return cls(loaded, task, mask=bool(mask), params=params, seed=inputs.seed,
                    threads=int(threads), min_param_samples=int(min_param_samples))
 
@@ -82,10 +86,11 @@ class DiTPolicy:
         t0 = time.perf_counter()
         torch.set_num_threads(self.threads)
         unknown = {o.skill for o in options if o.skill not in self.vocab.skills}
-        for s in unknown - self._warned:
-            log.warning("dit: the tree offers %s, which checkpoint %s was not trained on; "
-                        "such options are never chosen", s, self.loaded.path)
-        self._warned |= unknown
+        if unknown:
+            # another option vocabulary: the tree offers primitives the model never scored
+            raise PolicyError(f"{self.loaded.path}: trained on the options "
+                              f"{', '.join(self.vocab.skills)}; the tree offers "
+                              f"{', '.join(sorted(map(str, unknown)))} too")
         obs = encode_observation(self.vocab, observation, options)
         if history and self._pending is not None:
             last = history[-1]

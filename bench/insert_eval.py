@@ -22,6 +22,9 @@ from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from arch_bt.suite.stats import mcnemar_p  # noqa: E402  (one definition, re-exported here)
 
 log = logging.getLogger("bench.insert_eval")
 
@@ -104,16 +107,6 @@ def _rel(path: str | Path) -> str:
 class _Ctx:
     def __init__(self, backend, world, task):
         self.backend, self.world, self.task = backend, world, task
-
-
-def mcnemar_p(b: int, c: int) -> float:
-    """Two-sided exact McNemar test: b and c are the discordant pairs (one method succeeded on
-    a seed, the other failed); under the null hypothesis each is Binomial(b + c, 1/2)."""
-    n = b + c
-    if n == 0:
-        return 1.0
-    tail = sum(math.comb(n, k) for k in range(min(b, c) + 1)) / 2.0 ** n
-    return min(1.0, 2.0 * tail)
 
 
 def paired_lines(rows: list[dict]) -> list[str]:
