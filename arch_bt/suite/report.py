@@ -112,7 +112,10 @@ def to_html(report: dict[str, Any]) -> str:
              "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;"
              "margin-bottom:1.5em}td,th{border:1px solid #999;padding:4px 10px;text-align:right}"
              "th{background:#eee}td:first-child,th:first-child{text-align:left}</style>",
-             "</head><body>", f"<h1>Suite {esc(report['suite']['name'])}</h1>"]
+             "</head><body>", f"<h1>Suite {esc(report['suite']['name'])}</h1>",
+             f"<p>policy <b>{esc(str(report['suite']['policy'].get('label', report['suite']['policy']['name'])))}</b>, "
+             f"{report['suite']['trials']} trials, seed {report['suite']['seed']}, perception "
+             f"{'on' if report['suite']['perception'] else 'off (true poses)'}</p>"]
     for title, rows in _tables(report):
         parts.append(f"<h2>{esc(title)}</h2><table><tr>"
                      + "".join(f"<th>{esc(c)}</th>" for c in rows[0]) + "</tr>")
