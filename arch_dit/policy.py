@@ -69,14 +69,8 @@ class DiTPolicy:
         if loaded.task != task.name and not allow_other_task:
             raise PolicyError(f"{checkpoint}: trained on task {loaded.task!r}, not "
                               f"{task.name!r} (allow_other_task: true runs it anyway)")
-        unknown = [p for p in task.order if p not in loaded.vocab.parts]
-        if loaded.task == task.name and unknown and not allow_other_task:
-            # per-part tokens run any number of parts, but a part of the same task the
-            # checkpoint never saw is more likely a mix-up (a task file edited since)
-            raise PolicyError(f"{checkpoint}: task {task.name!r} has parts "
-                              f"{', '.join(unknown)} the checkpoint was not trained with "
-                              f"(trained: {', '.join(loaded.vocab.parts)}; allow_other_task: "
-                              "true runs it anyway)")
+        # parts the checkpoint never saw are fine: the tokens are per part, without names
+        # (the Hexagon-trained FMB arbiter runs the other eight pegs)
         return cls(loaded, task, mask=bool(mask), params=params, seed=inputs.seed,
                    threads=int(threads), min_param_samples=int(min_param_samples))
 

@@ -275,9 +275,10 @@ def train_arbiter(data: list[Path], out: Path, cfg: TrainConfig, logdir: Path | 
             raise TrainError(f"{p}: parts {ds.vocab.parts} / skills {ds.vocab.skills} differ "
                              f"from {data[0]}'s {vocab.parts} / {vocab.skills}")
     task = load_task(cfg.task)
-    if tuple(task.order) != vocab.parts:
-        raise TrainError(f"{cfg.task}: parts {tuple(task.order)} are not the demonstrations' "
-                         f"{vocab.parts}")
+    missing = [p for p in vocab.parts if p not in task.order]
+    if missing:  # a suite may spawn a subset of the task's parts (the FMB Hexagon alone)
+        raise TrainError(f"{cfg.task}: has no parts {', '.join(missing)} of the "
+                         f"demonstrations ({', '.join(vocab.parts)})")
     graph = TaskGraph.from_task(task, vocab.parts)
     chosen = select_episodes(sets, cfg.demos, cfg.recovery_demos, cfg.only_successful)
     if not chosen:

@@ -2,8 +2,8 @@
 against the number of training demonstrations, and the ablations at 10 demonstrations
 (no recovery demonstrations, diffusion head, mask off, history 1).
 
-The held-out episodes are the same for every variant (the last ``--holdout`` of the
-interleaved recovery/clean selection of successful episodes) and never trained on. Accuracy
+The held-out episodes are the same for every variant (the last successful episodes, half with
+a failure and its recovery, half without) and never trained on. Accuracy
 is reported over all held-out decisions, over the decisions taken after a failure (the
 recoveries), and with the mask on and off at test time. This measures imitation, not task
 success: the suites (`arch run scenarios/arch_*.yaml`) measure that.
@@ -50,7 +50,12 @@ def main(argv=None) -> int:
     task = load_task(args.task)
     graph = TaskGraph.from_task(task, vocab.parts)
     everything = select_episodes(sets, 0, True)
-    test_pairs = everything[-args.holdout:]
+    # held out: the last successful episodes with a recovery and the last without, half each
+    # (so that the recovery decisions are tested too)
+    rec_all = [p for p in everything if int(sets[p[0]].episodes[p[1]].attrs["recoveries"]) > 0]
+    clean_all = [p for p in everything if p not in rec_all]
+    half = args.holdout // 2
+    test_pairs = rec_all[len(rec_all) - half:] + clean_all[len(clean_all) - (args.holdout - half):]
     pool = [p for p in everything if p not in test_pairs]
 
     def samples(pairs, history):
