@@ -31,7 +31,7 @@ class Batch:
     def __len__(self) -> int:
         return int(self.skill.shape[0])
 
-    def subset(self, idx: torch.Tensor) -> "Batch":
+    def subset(self, idx: torch.Tensor) -> Batch:
         return Batch(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
 
 

@@ -50,7 +50,7 @@ class TaskGraph:
     level: tuple[int, ...]
 
     @staticmethod
-    def from_task(task: object, parts: Sequence[str]) -> "TaskGraph":
+    def from_task(task: object, parts: Sequence[str]) -> TaskGraph:
         index = {p: i for i, p in enumerate(parts)}
         pre = tuple(tuple(index[q] for q in task.prerequisites(p) if q in index)  # type: ignore
                     for p in parts)

@@ -58,7 +58,7 @@ class DiTPolicy:
     def from_options(cls, inputs: PolicyInputs, checkpoint: str | None = None,
                      mask: bool = True, params: str = "predicted",
                      allow_other_task: bool = False, threads: int = 1,
-                     min_param_samples: int = 5) -> "DiTPolicy":
+                     min_param_samples: int = 5) -> DiTPolicy:
         if not checkpoint:
             raise PolicyError("policy dit needs options: {checkpoint: PATH}")
         try:

@@ -14,16 +14,15 @@ import logging
 import shlex
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 
 from arch_bt.demo.hdf5 import DemoSet, read_demos
-from arch_bt.demo.schema import PARAM_SPACES, Vocabulary
+from arch_bt.demo.schema import PARAM_SPACES
 from arch_bt.errors import ArchError, ConfigError, ConfigIssue
 from arch_dit.checkpoint import save_checkpoint
 from arch_dit.dataset import Batch, episode_samples, to_batch
@@ -204,7 +203,7 @@ def fit(cfg: TrainConfig, train: Batch, n_skills: int, logdir: Path | None = Non
     torch.use_deterministic_algorithms(True)
     gen = torch.Generator().manual_seed(cfg.seed)
     model = ArbiterDiT(_model_config(cfg, n_skills))
-    flat = lambda x: x.reshape(-1, x.shape[-1])  # noqa: E731
+    flat = lambda x: x.reshape(-1, x.shape[-1])
     model.norm_part.fit(flat(train.part))
     model.norm_glob.fit(train.glob)
     real = ~train.hist_pad
@@ -305,7 +304,7 @@ def train_arbiter(data: list[Path], out: Path, cfg: TrainConfig, logdir: Path | 
         model, final_curve = fit(cfg, all_b, len(vocab.skills), None, None)
         metrics["refit_all_train"] = evaluate(model, all_b, cfg.mask)
     wall = time.perf_counter() - t0
-    names = lambda pairs: [f"{data[f].name}:{sets[f].episodes[k].name}"  # noqa: E731
+    names = lambda pairs: [f"{data[f].name}:{sets[f].episodes[k].name}"
                            for f, k in pairs]
     shipped_b = batch(chosen) if cfg.refit_all and val_pairs else train_b
     has = shipped_b.params_mask.any(1)

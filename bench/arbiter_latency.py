@@ -21,14 +21,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from arch_bt.demo.hdf5 import read_demos  # noqa: E402
-from arch_bt.demo.schema import OBS_KEYS  # noqa: E402
-from arch_bt.suite.runner import machine_info  # noqa: E402
-from arch_bt.tasks import load_task  # noqa: E402
-from arch_dit.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
-from arch_dit.features import HistoryItem, TaskGraph, build_sample  # noqa: E402
-from arch_dit.model import ArbiterDiT  # noqa: E402
-from arch_dit.policy import DiTPolicy  # noqa: E402
+from arch_bt.demo.hdf5 import read_demos
+from arch_bt.demo.schema import OBS_KEYS
+from arch_bt.suite.runner import machine_info
+from arch_bt.tasks import load_task
+from arch_dit.checkpoint import load_checkpoint, save_checkpoint
+from arch_dit.features import HistoryItem, TaskGraph, build_sample
+from arch_dit.model import ArbiterDiT
+from arch_dit.policy import DiTPolicy
 
 
 def _pct(xs: list[float], q: float) -> float:

@@ -26,12 +26,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from arch_bt.demo.hdf5 import read_demos  # noqa: E402
-from arch_bt.suite.runner import machine_info  # noqa: E402
-from arch_bt.tasks import load_task  # noqa: E402
-from arch_dit.dataset import episode_samples, to_batch  # noqa: E402
-from arch_dit.features import TaskGraph  # noqa: E402
-from arch_dit.train import TrainConfig, evaluate, fit, select_episodes  # noqa: E402
+from arch_bt.demo.hdf5 import read_demos
+from arch_bt.suite.runner import machine_info
+from arch_bt.tasks import load_task
+from arch_dit.dataset import episode_samples, to_batch
+from arch_dit.features import TaskGraph
+from arch_dit.train import TrainConfig, evaluate, fit, select_episodes
 
 
 def main(argv=None) -> int:

@@ -16,9 +16,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from arch_bt.suite.metrics import summarize  # noqa: E402
-from arch_bt.suite.runner import record_from_json  # noqa: E402
-from arch_bt.suite.stats import mcnemar_p, wilson  # noqa: E402
+from arch_bt.suite.metrics import summarize
+from arch_bt.suite.runner import record_from_json
+from arch_bt.suite.stats import mcnemar_p, wilson
 
 
 def load(run: Path) -> dict:

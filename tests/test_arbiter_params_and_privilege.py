@@ -10,14 +10,21 @@ import textwrap
 
 import pytest
 
-from arch_bt.engine import (TREE_SCHEMA, Decision, Engine, PolicyInputs, TraceWriter,
-                            make_policy, read_trace, run_episode)
+from arch_bt.engine import (
+    TREE_SCHEMA,
+    Decision,
+    Engine,
+    PolicyInputs,
+    TraceWriter,
+    make_policy,
+    read_trace,
+    run_episode,
+)
 from arch_bt.engine.policies import POLICIES, is_privileged, policy_label
 from arch_bt.geometry import Pose
-from arch_bt.skill import SkillRegistry, SkillResult, Violation
+from arch_bt.skill import SkillRegistry, Violation
 from tests.conftest import REPO
-from tests.test_engine_fakes import (FakeGrasp, FakeInsert, PlaceParams, fake_context,
-                                     write_tree)
+from tests.test_engine_fakes import FakeGrasp, FakeInsert, FakePlace, fake_context, write_tree
 
 TREE = f"""schema: {TREE_SCHEMA}
 task: {REPO}/tasks/beam.yaml
@@ -35,31 +42,21 @@ root:
 """
 
 
-class ReachablePlace:
-    """PLACE whose precondition is a reach check on the given pose (z must be >= 0)."""
-
-    name = "PLACE"
-    Params = PlaceParams
+class ReachablePlace(FakePlace):
+    """PLACE whose precondition is a reach check on the given pose (z must be >= 0); it records
+    the pose each run used."""
 
     def __init__(self):
         self.ran_with: list[Pose | None] = []
 
     def preconditions(self, ctx, params):
-        if ctx.world.state.held != params.part:
-            return [Violation("not_holding", f"not holding {params.part}")]
         if params.pose is not None and params.pose.position[2] < 0.0:
             return [Violation("no_ik", "below the table")]
-        return []
+        return super().preconditions(ctx, params)
 
     def execute(self, ctx, params):
         self.ran_with.append(params.pose)
-        yield
-        ctx.world.state.held = None
-        ctx.backend.held = None
-        return SkillResult.success()
-
-    def postconditions(self, ctx, params):
-        return []
+        return (yield from super().execute(ctx, params))
 
 
 class PlaceWith:

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from arch_bt.demo.recorder import EpisodeDemo, stack_steps
-from arch_bt.demo.schema import (FAILURE_CODES, OBS_KEYS, PARAM_SPACES, TRIGGERS, Vocabulary)
+from arch_bt.demo.schema import FAILURE_CODES, OBS_KEYS, PARAM_SPACES, TRIGGERS, Vocabulary
 from arch_bt.errors import ArchError
 
 DEMO_SCHEMA = "arch-bt/demo/1"

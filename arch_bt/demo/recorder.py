@@ -18,8 +18,15 @@ from typing import Any
 
 import numpy as np
 
-from arch_bt.demo.schema import (OBS_KEYS, PARAM_DIM, PARAM_SPACES, Vocabulary, encode_observation,
-                                 encode_params, vec_pose)
+from arch_bt.demo.schema import (
+    OBS_KEYS,
+    PARAM_DIM,
+    PARAM_SPACES,
+    Vocabulary,
+    encode_observation,
+    encode_params,
+    vec_pose,
+)
 from arch_bt.geometry import Pose
 
 
@@ -79,7 +86,7 @@ class CommandTap:
 class RecordingPolicy:
     """The demonstrator's policy, unchanged, with every call recorded."""
 
-    def __init__(self, inner: Any, recorder: "DemoRecorder"):
+    def __init__(self, inner: Any, recorder: DemoRecorder):
         self.inner, self.recorder = inner, recorder
         self.name = getattr(inner, "name", "?")
 
@@ -181,7 +188,7 @@ def tree_vocabulary(tree: Any, task: Any) -> Vocabulary:
     the task's movable parts."""
     skills: list[str] = []
     for a in tree.arbiters():
-        for entry in a._entry:  # noqa: SLF001 - the arbiter's own view of its children
+        for entry in a.first_primitives():
             if entry is not None and entry.skill_name not in skills:
                 skills.append(entry.skill_name)
     return Vocabulary(tuple(task.order), tuple(skills))

@@ -216,6 +216,10 @@ class Arbiter(py_trees.composites.Composite):
         self._failures = 0
         self._trigger = ("start", "")
 
+    def first_primitives(self) -> list[PrimitiveLeaf | None]:
+        """Each child's first primitive (None for a child without one), in child order."""
+        return list(self._entry)
+
     # --- options --------------------------------------------------------------------------------
     def _domain(self, domain: str) -> list[str]:
         ctx = self.runtime.require()
