@@ -46,6 +46,7 @@ class DiTPolicy:
         self.graph = TaskGraph.from_task(task, self.vocab.parts)
         self.seed = seed
         self.threads = threads
+        torch.set_num_threads(threads)  # process-wide: a suite worker decides on one core
         #: parameters are predicted only for skills the head saw this many examples of
         self.min_param_samples = min_param_samples
         self.param_samples = dict(loaded.train.get("param_samples") or {})
@@ -78,7 +79,6 @@ class DiTPolicy:
     def decide(self, observation: Observation, options: Sequence[Option],
                history: Sequence[DecisionRecord]) -> Decision:
         t0 = time.perf_counter()
-        torch.set_num_threads(self.threads)
         unknown = {o.skill for o in options if o.skill not in self.vocab.skills}
         if unknown:
             # another option vocabulary: the tree offers primitives the model never scored

@@ -24,6 +24,7 @@ import dataclasses
 import itertools
 import logging
 import math
+import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -175,21 +176,31 @@ def observe(ctx: Any, trigger: str, last_failure: str = "") -> Observation:
 
 
 def check_skill_params(entry: "PrimitiveLeaf", values: Mapping[str, Any]) -> str:
-    """Type check of a decision's continuous parameters against the primitive's ``Params``;
-    '' when they are acceptable (reach and collision are the preconditions' job)."""
-    fields = {f.name: f for f in dataclasses.fields(entry.skill.Params)}
+    """Type check of a decision's continuous parameters against the primitive's ``Params``
+    annotations; '' when they are acceptable (reach and collision are the preconditions' job)."""
+    params = entry.skill.Params
+    fields = {f.name for f in dataclasses.fields(params)}
+    try:
+        hints = typing.get_type_hints(params)
+    except (NameError, TypeError):  # unresolvable annotations: only the names are checked
+        hints = {}
     for k, v in values.items():
         if k not in fields:
             return (f"invalid_params: {entry.skill_name} has no parameter {k!r}; parameters: "
                     f"{', '.join(fields)}")
         if k == "part":
             return "invalid_params: the part is an argument of the option, not a parameter"
-        default = fields[k].default
-        if isinstance(default, (int, float)) and not isinstance(default, bool):
-            if not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        allowed = (typing.get_args(hints[k]) or (hints[k],)) if k in hints else ()
+        if v is None and type(None) in allowed:
+            continue
+        if Pose in allowed:
+            if not isinstance(v, Pose):
+                return (f"invalid_params: {entry.skill_name}.{k} must be a Pose, got "
+                        f"{type(v).__name__}")
+        elif float in allowed or int in allowed:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) \
+                    or not math.isfinite(float(v)):
                 return f"invalid_params: {entry.skill_name}.{k} must be a finite number, got {v!r}"
-        elif "Pose" in str(fields[k].type) and not isinstance(v, Pose):
-            return f"invalid_params: {entry.skill_name}.{k} must be a Pose, got {type(v).__name__}"
     return ""
 
 
