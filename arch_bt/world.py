@@ -51,6 +51,24 @@ class WorldModel(Protocol):
         """(m, rad): how far the pose of a part in the hand may be off (about p95). Zero for
         ground truth; for an estimate booked at the grasp, the estimate's own error."""
 
+    def assembled(self, name: str, pose: Pose) -> None:
+        """INSERT booked ``name`` home: its pose is its goal ``pose`` from now on."""
+
+    def disassembled(self, name: str) -> None:
+        """An assembly booking is withdrawn: the part must be found again."""
+
+    def needs_look(self, name: str) -> bool:
+        """Whether the robot must look at ``name`` again before acting on its pose."""
+
+    def invalidate(self, names: list[str] | None = None) -> None:
+        """Something may have moved these parts: their poses need a new look."""
+
+    def contradicted(self, name: str) -> dict | None:
+        """The last check of an assembled part when it contradicted the booking, else None."""
+
+    def pose_source(self, name: str) -> str:
+        """Where the pose of ``name`` comes from ("ground_truth", "camera", "hand", ...)."""
+
 
 class GroundTruthWorld:
     """Poses read from the simulator: for oracles and for suites that say perception is off."""
@@ -76,3 +94,21 @@ class GroundTruthWorld:
     @property
     def held_pose_uncertainty(self) -> tuple[float, float]:
         return 0.0, 0.0
+
+    def assembled(self, name: str, pose: Pose) -> None:
+        return None  # the simulator knows
+
+    def disassembled(self, name: str) -> None:
+        return None
+
+    def needs_look(self, name: str) -> bool:
+        return False
+
+    def invalidate(self, names: list[str] | None = None) -> None:
+        return None
+
+    def contradicted(self, name: str) -> dict | None:
+        return None
+
+    def pose_source(self, name: str) -> str:
+        return "ground_truth"

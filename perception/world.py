@@ -1,22 +1,41 @@
 """A WorldModel whose part poses come from perception (arch_bt/world.py's protocol).
 
-Poses are estimated from one camera frame at construction and again on request:
-``refresh(names)`` after a failed grasp or when a part has moved (re-estimation relaxes the
-paper's fixed-base assumption). A part that is not seen in a new frame (occluded by the hand or
-the arm) keeps its last estimate; only a part never seen has no pose. Fixed parts (the board, a
-base, the fixture) are where the task file puts them (the paper's assumption 2). Ground truth is
-read only by :meth:`score`.
+Every movable part has a :class:`Belief`: its pose, where that pose came from
+(:class:`PoseSource`), the confidence of the estimate behind it, when it was made (sim time), how
+much of the part the robot itself hid in that frame, and whether it must be looked at again
+before the robot acts on it (``stale``). Fixed parts (the board, a base, the fixture) are where
+the task file puts them (the paper's assumption 2). Ground truth is read only by :meth:`score`.
 
-A part in the hand is tracked by kinematics, as a robot does: GRASP books its grasp with
-:meth:`grasped` (the estimate taken as the fingers closed, or the last one if the hand hid the
-part; estimates of a part lifted in the fingers are poor), and from then on its pose is the end effector's pose composed with that
-grasp. When it is released, it stays where the hand left it until it is re-estimated.
+Sources, in the order :meth:`part_pose` trusts them:
+
+- ``fixed``: the task file;
+- ``hand``: a part in the gripper is tracked by kinematics, as a robot does: GRASP books its
+  grasp with :meth:`grasped`, and from then on its pose is the end effector's composed with it;
+- ``assembled``: a part INSERT booked home is where its goal is on its receptacle
+  (:meth:`assembled`; the assembly's geometry, checked by the arm's depth and the wrist);
+  a camera estimate does not move it (a camera cannot see how deep a prism sits in its socket),
+  it can only contradict it (:meth:`contradicted`);
+- ``released``: where the hand left a part it let go of, until the camera sees it again;
+- ``camera``: the latest accepted estimate.
+
+A new frame (:meth:`refresh`) replaces a part's belief only with a good estimate (not poor) of a
+part the robot does not hide: the arm's own pixels are known (a robot renders its own links at
+its joint angles; here the renderer's segmentation of the robot body), and an estimate of a part
+more than ``max_occlusion`` of whose camera-facing surface the arm covers is biased (measured:
+a leg under the closing fingers estimated 10 mm low and *not* flagged poor; GRASP booked the
+grasp from it and INSERT then pushed the leg's true tip onto the base's rim). A part asked for
+but not seen well keeps its belief, marked ``stale``: :meth:`needs_look` tells a primitive to
+move the arm out of the view and look again before acting on it.
 """
 
 from __future__ import annotations
 
+import enum
 import logging
 import math
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from arch_bt.geometry import Pose
 from arch_bt.world import AssemblyState
@@ -25,12 +44,51 @@ from perception.estimator import PoseEstimate, PoseEstimator
 from perception.models import model_from_geometry
 from perception.sensor import Sensor
 from perception.symmetry import add_s, pose_error
+from perception.verify import facing_points
+from perception.cloud import project
 
 log = logging.getLogger(__name__)
 
 #: (m, rad) how far a held part's pose may be off: the grasp is booked from one estimate, whose
 #: error bound (p95) is 4 mm and 5 deg (bench/pose_eval.py, with the noise model on)
 HELD_POSE_UNCERTAINTY = (0.004, math.radians(5.0))
+#: fraction of a part's camera-facing surface the robot may hide in a frame whose estimate of
+#: that part is still trusted to replace the belief
+MAX_OCCLUSION = 0.05
+#: (lateral m, along-axis m, tilt rad) a good, unhidden estimate of an assembled part this far
+#: from its booked pose contradicts the booking: the part is not where INSERT left it. The
+#: along-axis bound is loose: a camera cannot see how deep a prism sits in its socket (its
+#: re-estimates of seated legs slid 5-15 mm along the axis), but a part sprung off its joint is
+#: tilted, beside it, or a joint's depth above it.
+CONTRADICTION = (0.006, 0.018, math.radians(10.0))
+ROBOT_BODY = "robot"
+
+
+class PoseSource(str, enum.Enum):
+    """Where a belief's pose came from (see the module docstring)."""
+
+    FIXED = "fixed"
+    HAND = "hand"
+    ASSEMBLED = "assembled"
+    RELEASED = "released"
+    CAMERA = "camera"
+
+
+@dataclass(frozen=True)
+class Belief:
+    """What the robot believes about one part's pose, and why."""
+
+    pose: Pose | None
+    source: PoseSource
+    confidence: float  # of the estimate behind the pose (1 for fixed and assembled parts)
+    stamp: float  # sim time (s) the pose was last set or confirmed
+    occlusion: float = 0.0  # fraction the robot hid of the part when it was last looked for
+    stale: bool = False  # asked for and not seen well since: look again before acting on it
+
+    def to_json(self) -> dict:
+        return {"source": self.source.value, "confidence": round(self.confidence, 3),
+                "stamp": round(self.stamp, 3), "occlusion": round(self.occlusion, 3),
+                "stale": self.stale}
 
 
 class _TrackingState(AssemblyState):
@@ -51,28 +109,39 @@ class PerceptionWorld:
     source = "perception"
 
     def __init__(self, backend, task, sensor: Sensor | None = None,
-                 estimator: PoseEstimator | None = None, state: AssemblyState | None = None):
+                 estimator: PoseEstimator | None = None, state: AssemblyState | None = None,
+                 max_occlusion: float = MAX_OCCLUSION):
         self._backend = backend
         self._task = task
         self.sensor = sensor if sensor is not None else Sensor()
         self.estimator = estimator if estimator is not None else PoseEstimator(
             {n: model_from_geometry(task.geometry(n)) for n in task.movable_parts})
+        self.max_occlusion = float(max_occlusion)
         self.state = _TrackingState(self._held_changed, state)
         self._estimates: dict[str, PoseEstimate] = {}
-        self._tcp_from_held: Pose | None = None  # grasp of the held part, from perception
-        self._placed: dict[str, Pose] = {}  # released parts: where the hand left them
-        self._seen: set[str] = set()  # parts the last refresh observed
+        self._beliefs: dict[str, Belief] = {}
+        self._tcp_from_held: Pose | None = None  # grasp of the held part
+        self._seen: set[str] = set()  # parts the last refresh observed well
+        self._last_check: dict[str, dict] = {}  # assembled parts: the last camera check
+        self.frames = 0
         self.refresh()
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _now(self) -> float:
+        return float(getattr(self._backend, "sim_time", 0.0))
 
     def _held_changed(self, old: str | None, new: str | None) -> None:
         ee = self._backend.ee_pose()
         if old is not None and self._tcp_from_held is not None:
-            self._placed[old] = ee @ self._tcp_from_held
+            b = self._beliefs.get(old)
+            if b is None or b.source is not PoseSource.ASSEMBLED:
+                self._beliefs[old] = Belief(ee @ self._tcp_from_held, PoseSource.RELEASED,
+                                            b.confidence if b else 0.0, self._now())
         self._tcp_from_held = None
         if new is not None:
-            e = self._estimates.get(new)
-            if e is not None and e.pose is not None:
-                self._tcp_from_held = ee.inverse() @ e.pose
+            b = self._beliefs.get(new)
+            if b is not None and b.pose is not None:
+                self._tcp_from_held = ee.inverse() @ b.pose
             else:
                 log.warning("perception: %s is held but was never estimated; using its grasp site",
                             new)
@@ -80,38 +149,146 @@ class PerceptionWorld:
 
                 self._tcp_from_held = part_in_tcp(self._task.geometry(new).sites["grasp"])
 
+    def occlusion(self, obs, pose: Pose, name: str) -> float:
+        """Fraction of ``name``'s camera-facing surface at ``pose`` that the robot covers in
+        ``obs`` (robot pixels in front of the part's surface)."""
+        robot = obs.masks.get(ROBOT_BODY)
+        if robot is None or not robot.any():
+            return 0.0
+        model = self.estimator.models[name]
+        F = facing_points(model, pose.matrix(), obs.world_from_camera[:3, 3])
+        if len(F) == 0:
+            return 0.0
+        if len(F) > 400:
+            F = F[np.linspace(0, len(F) - 1, 400).astype(int)]
+        uv, z = project(F, obs.intrinsics, obs.world_from_camera)
+        H, W = robot.shape
+        col, row = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        inside = (col >= 0) & (col < W) & (row >= 0) & (row < H) & (z > 0)
+        hid = np.zeros(len(F), bool)
+        r, c = row[inside], col[inside]
+        # dilate the robot's pixels by two: a learned segmenter's masks are eroded at the edges
+        m = robot
+        for _ in range(2):
+            d = m.copy()
+            d[1:, :] |= m[:-1, :]
+            d[:-1, :] |= m[1:, :]
+            d[:, 1:] |= m[:, :-1]
+            d[:, :-1] |= m[:, 1:]
+            m = d
+        hid[np.nonzero(inside)[0]] = m[r, c] & (obs.depth[r, c] < z[inside] - 0.002)
+        return float(hid.mean())
+
     def refresh(self, names: list[str] | None = None) -> None:
-        """Capture a new frame and re-estimate ``names`` (default: every movable part)."""
+        """Capture a new frame and re-estimate ``names`` (default: every movable part). A part
+        in the hand keeps its kinematic pose; an assembled part is only checked (see the module
+        docstring)."""
         todo = list(self._task.movable_parts) if names is None else list(names)
         unknown = [n for n in todo if n not in self.estimator.models]
         if unknown:
             raise PartNotPerceived(f"no model for {unknown}; perceivable parts: "
                                    f"{sorted(self.estimator.models)}")
         obs = self.sensor.capture(self._backend)
+        self.frames += 1
+        now = self._now()
         for n in todo:
             e = self.estimator.estimate(obs, n)
-            if e.pose is not None and not e.poor:
+            last = self._beliefs.get(n)
+            hidden = 0.0
+            for P in (e.pose, last.pose if last is not None else None):
+                if P is not None:
+                    hidden = max(hidden, self.occlusion(obs, P, n))
+            good = e.pose is not None and not e.poor and hidden <= self.max_occlusion
+            if good:
                 self._seen.add(n)
             else:
                 self._seen.discard(n)
-            last = self._estimates.get(n)
-            known = n in self._placed or (last is not None and last.pose is not None
-                                          and (e.poor or not last.poor))
-            if (e.pose is None or e.poor) and known:
-                # Not seen this time, or seen too little to trust (the hand over it while
-                # grasping, an arm in the view): keep what was known, as a tracker holds its
-                # last pose under occlusion. A poor estimate of a part half hidden by the
-                # fingers was 40-60 mm off (Beam legs), and replaced a good one.
-                log.warning("perception: %s not seen well (%s); keeping its last estimate", n,
-                            ", ".join(e.reasons))
+            if n == self.state.held and self._tcp_from_held is not None:
+                continue  # tracked by the hand
+            if last is not None and last.source is PoseSource.ASSEMBLED:
+                self._check_assembled(n, e, hidden, good)
                 continue
-            self._placed.pop(n, None)
+            if not good and last is not None and last.pose is not None:
+                # Not seen, seen too little to trust, or hidden by the arm: keep what was known,
+                # as a tracker holds its last pose under occlusion, and say it must be looked at
+                # again (a poor estimate of a leg half hidden by the fingers was 40-60 mm off).
+                why = list(e.reasons) + ([f"robot hides {hidden:.0%}"]
+                                         if hidden > self.max_occlusion else [])
+                log.info("perception: %s not seen well (%s); keeping its %s pose", n,
+                         ", ".join(why), last.source.value)
+                self._beliefs[n] = replace(last, occlusion=hidden, stale=True)
+                continue
             self._estimates[n] = e
+            self._beliefs[n] = Belief(e.pose, PoseSource.CAMERA, e.confidence, now, hidden,
+                                      stale=not good)
             if e.poor:
                 log.warning("perception: %s is a poor estimate (%s)", n, ", ".join(e.reasons))
 
+    def _check_assembled(self, name: str, e: PoseEstimate, hidden: float, good: bool) -> None:
+        b = self._beliefs[name]
+        check = {"seen": good, "occlusion": round(hidden, 3)}
+        if good:
+            d = e.pose.p - b.pose.p
+            axis = b.pose.rotation[:, 2]
+            along = float(d @ axis)
+            lateral = float(np.linalg.norm(d - along * axis))
+            tilt = float(np.arccos(np.clip(e.pose.rotation[:, 2] @ axis, -1.0, 1.0)))
+            bad = lateral > CONTRADICTION[0] or abs(along) > CONTRADICTION[1] \
+                or tilt > CONTRADICTION[2]
+            check.update(lateral_m=round(lateral, 4), along_m=round(along, 4),
+                         tilt_rad=round(tilt, 4), contradicts=bool(bad))
+            if bad:
+                # the part is not where INSERT left it: the booking is withdrawn, and the
+                # camera's pose is the belief from now on
+                log.warning("perception: %s booked home but seen %.1f mm beside, %.1f mm along "
+                            "and %.1f deg tilted from its goal: not assembled", name,
+                            lateral * 1e3, along * 1e3, math.degrees(tilt))
+                self.state.mark_undone(name)
+                self._estimates[name] = e
+                self._beliefs[name] = Belief(e.pose, PoseSource.CAMERA, e.confidence,
+                                             self._now(), hidden)
+            else:
+                self._beliefs[name] = replace(b, stamp=self._now(), occlusion=hidden)
+        self._last_check[name] = check
+
+    def contradicted(self, name: str) -> dict | None:
+        """The last camera check of an assembled part when it contradicted the booking (the
+        part is not where INSERT left it), else None."""
+        c = self._last_check.get(name)
+        return c if c and c.get("contradicts") else None
+
+    def assembled(self, name: str, pose: Pose) -> None:
+        """Book ``name`` home at ``pose`` (its goal on the receptacle, as INSERT computed it)."""
+        self._beliefs[name] = Belief(pose, PoseSource.ASSEMBLED, 1.0, self._now())
+        self._last_check.pop(name, None)
+
+    def disassembled(self, name: str) -> None:
+        """Withdraw an assembly booking: the part must be found again."""
+        b = self._beliefs.get(name)
+        if b is not None and b.source is PoseSource.ASSEMBLED:
+            self._beliefs[name] = replace(b, source=PoseSource.RELEASED, confidence=0.0,
+                                          stale=True)
+
+    def needs_look(self, name: str) -> bool:
+        """Whether the robot should look at ``name`` again (the arm out of the view) before
+        acting on its pose: never seen, only where the hand left it, or asked for and not seen
+        well since."""
+        if name in self._task.fixed_parts or name == self.state.held:
+            return False
+        b = self._beliefs.get(name)
+        return b is None or b.pose is None or b.stale or b.source is PoseSource.RELEASED
+
+    def invalidate(self, names: list[str] | None = None) -> None:
+        """Mark the camera beliefs of ``names`` (default: every movable part not held and not
+        assembled) as needing a new look: something may have moved them."""
+        for n in self._task.movable_parts if names is None else names:
+            b = self._beliefs.get(n)
+            if b is not None and b.source is PoseSource.CAMERA and n != self.state.held:
+                self._beliefs[n] = replace(b, stale=True)
+
     def seen(self, name: str) -> bool:
-        """Whether the last refresh of ``name`` gave a usable (seen, not poor) estimate."""
+        """Whether the last refresh of ``name`` gave a usable (seen, not poor, not hidden by the
+        robot) estimate."""
         return name in self._seen
 
     def grasped(self, name: str, tcp_from_part: Pose) -> None:
@@ -124,37 +301,52 @@ class PerceptionWorld:
         return HELD_POSE_UNCERTAINTY
 
     def estimate(self, name: str) -> PoseEstimate:
-        """The latest estimate with its confidence and ``poor`` flag."""
+        """The latest accepted camera estimate with its confidence and ``poor`` flag."""
         if name not in self._estimates:
             raise PartNotPerceived(f"no estimate of {name!r}; estimated: {sorted(self._estimates)}")
         return self._estimates[name]
 
-    def part_pose(self, name: str) -> Pose:
-        """Estimated pose of a movable part (check :meth:`estimate` for ``poor``), or the task's
-        pose of a fixed part. Raises PartNotPerceived for a part never seen."""
+    def belief(self, name: str) -> Belief:
+        """The pose of ``name`` the robot acts on, with its source (see the module docstring)."""
         if name in self._task.fixed_parts:
-            return self._task.fixed_pose(name)
+            return Belief(self._task.fixed_pose(name), PoseSource.FIXED, 1.0, 0.0)
         if name == self.state.held and self._tcp_from_held is not None:
-            return self._backend.ee_pose() @ self._tcp_from_held
-        if name in self._placed:
-            return self._placed[name]
-        e = self.estimate(name)
-        if e.pose is None:
-            raise PartNotPerceived(f"{name!r} was not seen ({', '.join(e.reasons)})")
-        return e.pose
+            b = self._beliefs.get(name)
+            return Belief(self._backend.ee_pose() @ self._tcp_from_held, PoseSource.HAND,
+                          b.confidence if b else 0.0, self._now())
+        b = self._beliefs.get(name)
+        if b is None or b.pose is None:
+            e = self._estimates.get(name)
+            raise PartNotPerceived(f"{name!r} was not seen" + (
+                f" ({', '.join(e.reasons)})" if e is not None and e.reasons else ""))
+        return b
+
+    def pose_source(self, name: str) -> str:
+        try:
+            return self.belief(name).source.value
+        except PartNotPerceived:
+            return "unknown"
+
+    def part_pose(self, name: str) -> Pose:
+        """The believed pose of a part (:meth:`belief`). Raises PartNotPerceived for a part
+        never seen."""
+        return self.belief(name).pose
 
     def score(self) -> dict[str, dict[str, float]]:
-        """Errors of every estimate against the simulator's ground truth (evaluation only)."""
+        """Errors of every belief against the simulator's ground truth (evaluation only)."""
         out = {}
-        for n, e in self._estimates.items():
-            if e.pose is None:
+        for n in self._task.movable_parts:
+            try:
+                b = self.belief(n)
+            except PartNotPerceived:
                 continue
             truth = self._backend.body_pose(n)
             model = self.estimator.models[n]
-            t, r = pose_error(e.pose, truth, model)
-            out[n] = {"t_m": t, "r_rad": r, "add_s_m": add_s(e.pose, truth, model),
-                      "poor": float(e.poor)}
+            t, r = pose_error(b.pose, truth, model)
+            e = self._estimates.get(n)
+            out[n] = {"t_m": t, "r_rad": r, "add_s_m": add_s(b.pose, truth, model),
+                      "poor": float(e.poor) if e is not None else 1.0, "source": b.source.value}
         return out
 
 
-__all__ = ["PerceptionWorld"]
+__all__ = ["PerceptionWorld", "Belief", "PoseSource", "MAX_OCCLUSION", "CONTRADICTION"]

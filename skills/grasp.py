@@ -33,6 +33,7 @@ from arch_bt.geometry import Pose, matrix_to_quat
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from skills.cartesian import ForceGuard, MoveOutcome
 from skills.kinematics import CLEAR_OF_LIMITS
+from skills.look import look_again
 from skills.motion import hold_position, linear, missing_services, plan_and_execute, services_of, wait
 
 #: pre-grasp height above the grasp pose, per CAD kind (m): clears the part's top and neighbours
@@ -259,6 +260,9 @@ class Grasp:
     def execute(self, ctx, params, accept=None) -> SkillRun:
         """``accept``: see :meth:`_plan` (REORIENT passes whether the fixture pose is reachable
         from the grasp)."""
+        # a pose the arm hid, or only where the hand left the part: look again first
+        looked = yield from look_again(ctx, [params.part])
+        source = ctx.world.pose_source(params.part)
         plan, violations = self._plan(ctx, params, accept)
         if violations:
             return SkillResult.from_violations(violations)
@@ -293,7 +297,10 @@ class Grasp:
                 yield from wait(20)
                 return SkillResult.failure("grasp_missed", f"fingers closed to {width * 1000:.1f} mm, "
                                            f"expected {plan.width * 1000:.1f} mm", width=width)
-            ctx.world.refresh([params.part])
+            # The grasp is booked from the pose the approach was planned on (a frame taken
+            # now, with the fingers around the part, is biased: a leg estimated 10 mm low,
+            # not flagged poor); the force-guarded approach did not move the part, and the
+            # fingers centre it along their closing axis, where the plan already put it.
             tcp0 = be.ee_pose()
             in_hand0 = tcp0.inverse() @ ctx.world.part_pose(params.part)
             z0 = ctx.world.part_pose(params.part).p[2]
@@ -307,6 +314,7 @@ class Grasp:
                 rose = pose1.p[2] - z0
                 drift = (tcp1.inverse() @ pose1).distance_to(in_hand0)[0]
                 if rose < (tcp1.p[2] - tcp0.p[2]) - params.slip_tol or drift > params.slip_tol:
+                    yield from self._let_go(ctx, tcp0, params)
                     return SkillResult.failure("grasp_slip", f"part rose {rose * 1000:.1f} mm with the hand "
                                                f"({(tcp1.p[2] - tcp0.p[2]) * 1000:.1f} mm), moved "
                                                f"{drift * 1000:.1f} mm in the hand", rose=rose, drift=drift)
@@ -320,6 +328,7 @@ class Grasp:
                 stayed = ctx.world.seen(params.part) and \
                     ctx.world.part_pose(params.part).p[2] - z0 < 0.5 * (tcp1.p[2] - tcp0.p[2])
                 if stayed or abs(width - plan.width) > params.width_tol:
+                    yield from self._let_go(ctx, tcp0, params)
                     return SkillResult.failure("grasp_slip", f"{params.part} seen where it was, or the "
                                                f"fingers at {width * 1000:.1f} mm (span "
                                                f"{plan.width * 1000:.1f} mm)", width=width)
@@ -330,9 +339,24 @@ class Grasp:
             if post:
                 return SkillResult.from_violations(post)
             return SkillResult.success(f"{plan.mode} grasp of {params.part}", width=be.gripper_width(),
-                                       mode=plan.mode)
+                                       mode=plan.mode, looked=bool(looked),
+                                       pose_source=source)
         finally:
             hold_position(be)
+
+    @staticmethod
+    def _let_go(ctx, tcp0: Pose, params):
+        """A grasp judged failed after the lift: whatever the fingers may still hold goes back
+        down where it was picked, the hand opens and rises, and the part is looked at again
+        before the next grasp (nothing is dropped from the lift height)."""
+        be, g = ctx.backend, ctx.task.workcell.gripper
+        yield from linear(be, Pose(tuple((tcp0.p + [0.0, 0.0, 0.003]).tolist()), tcp0.orientation),
+                          speed=0.05, guard=ForceGuard(threshold=10.0))
+        be.gripper_command(g.max_width, g.grasp_force)
+        yield from wait(40)
+        yield from linear(be, Pose(tuple((tcp0.p + [0.0, 0.0, params.lift]).tolist()),
+                                   tcp0.orientation), speed=0.1)
+        ctx.world.invalidate([params.part])
 
     def postconditions(self, ctx, params) -> list[Violation]:
         """The part is between the fingers (opening ~ its span) and held above where it was."""

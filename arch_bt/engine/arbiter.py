@@ -397,6 +397,19 @@ class Arbiter(py_trees.composites.Composite):
                     yield self
                     return
                 self._trigger = ("after_failure", reason)
+                self._reestimate()
+
+    def _reestimate(self) -> None:
+        """After a failed child, the world model looks again before the next decision (the
+        paper's re-estimation: a failure may have moved parts; what the arm hides is marked to
+        be looked at before it is acted on)."""
+        ctx = self.runtime.ctx
+        if ctx is None:
+            return
+        try:
+            ctx.world.refresh()
+        except LookupError as e:  # a part no camera model covers: the decision goes on
+            log.info("re-estimation after a failure: %s", e)
 
     def stop(self, new_status: Status = Status.INVALID) -> None:
         if new_status == Status.INVALID and self.current_child is not None and self.history \

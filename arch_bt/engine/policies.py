@@ -83,8 +83,10 @@ class OraclePolicy:
     2. the target is the part in the hand, else the first part in task order that is not truly
        inserted and whose prerequisites truly are (parts whose GRASP failed twice, or is not
        feasible now, go after the other ready parts);
-    3. held and upright -> INSERT (after ``insert_retries`` failed inserts of it in a row:
-       PLACE it and regrasp); held and not upright -> REORIENT, else INSERT from the side grasp
+    3. held and upright -> INSERT (after ``insert_retries`` failed inserts of it in a row, or
+       when INSERT is infeasible from this grasp: PLACE it and regrasp); truly held but not
+       booked (a grasp the robot judged slipped) -> GRASP it again (the robot acts on what it
+       believes); held and not upright -> REORIENT, else INSERT from the side grasp
        if the tree has no REORIENT for it, else PLACE (at most ``put_downs`` times per part: a
        squat part comes back on its side every time); not held -> GRASP, first PLACE-ing
        whatever the bookkeeping says is held (another part, or this one, which then is not
@@ -160,12 +162,24 @@ class OraclePolicy:
             elif rec.outcome is not None:
                 break
         wants: list[tuple[str, str | None, str]] = []
-        if held == target:
+        if held == target and booked != target:
+            # The robot does not believe it holds the part (a grasp it judged slipped): the
+            # oracle may know better, but acts only on what the robot believes. GRASP opens
+            # the hand, looks again and picks the part up anew.
+            if booked is not None:
+                wants.append(("PLACE", booked, f"booked as holding {booked}"))
+            wants.append(("GRASP", target, f"{target} is in the hand but the robot does not "
+                                           "believe it: grasp it again"))
+        elif held == target:
             if _upright(self._true.part_pose(target)):
                 if fails_in_row >= self.insert_retries:
                     wants.append(("PLACE", target, f"{fails_in_row} inserts failed: put down, "
                                                    "regrasp"))
                 wants.append(("INSERT", target, f"holding {target} upright"))
+                # an insertion that cannot even start (no IK, the arm in collision at the
+                # pre-insert pose of this grasp): put the part down and grasp it anew
+                wants.append(("PLACE", target, f"INSERT {target} is infeasible from this grasp: "
+                                               "put it down, regrasp"))
             else:
                 wants.append(("REORIENT", target, f"holding {target} on its side"))
                 # a tree without REORIENT (no fixture for this part): the insertion itself can

@@ -84,22 +84,30 @@ class Tracer:
             if w is not None:
                 w.write({"type": ev.kind, "tick": ev.tick, "t": round(ev.tick * clock.dt, 4),
                          "node": self.tree.ids.get(id(ev.node)), **ev.data})
+                if ev.kind in ("primitive_start", "primitive_end"):
+                    # what the robot believed, and the truth, as each primitive starts and ends
+                    # (the report's estimation-error table reads these)
+                    self.snapshot(at=f"{ev.data.get('skill')} {ev.kind.split('_')[1]}",
+                                  part=(ev.data.get("params") or {}).get("part"))
         if w is not None and self.snapshot_every and clock.tick % self.snapshot_every == 0:
             self.snapshot()
 
-    def snapshot(self) -> None:
+    def snapshot(self, at: str | None = None, part: str | None = None) -> None:
         if self.writer is None:
             return
         be, ctx = self.ctx.backend, self.ctx
         names = [*ctx.task.movable_parts]
         rec: dict[str, Any] = {"type": "snapshot", "tick": ctx.clock.tick,
                                "t": round(ctx.clock.time, 4)}
+        if at is not None:
+            rec.update(at=at, part=part)
         try:
             rec.update(parts={n: be.body_pose(n) for n in names}, ee=be.ee_pose(),
                        wrench=be.wrench(), gripper=be.gripper_width(),
                        held=ctx.world.state.held, done=sorted(ctx.world.state.done))
             if getattr(ctx.world, "source", "ground_truth") != "ground_truth":
                 rec["estimated"] = {n: ctx.world.part_pose(n) for n in names}
+                rec["sources"] = {n: ctx.world.pose_source(n) for n in names}
         except Exception as e:  # noqa: BLE001 - a snapshot must never end an episode
             rec["error"] = f"{type(e).__name__}: {e}"
         self.writer.write(rec)

@@ -218,6 +218,27 @@ class NoisyWorld:
     def grasped(self, name: str, tcp_from_part: Pose) -> None:
         self._inner.grasped(name, tcp_from_part)
 
+    def assembled(self, name: str, pose: Pose) -> None:
+        self._inner.assembled(name, pose)
+
+    def disassembled(self, name: str) -> None:
+        self._inner.disassembled(name)
+
+    def needs_look(self, name: str) -> bool:
+        return self._inner.needs_look(name)
+
+    def invalidate(self, names: list[str] | None = None) -> None:
+        self._inner.invalidate(names)
+
+    def contradicted(self, name: str) -> dict | None:
+        return self._inner.contradicted(name)
+
+    def pose_source(self, name: str) -> str:
+        return self._inner.pose_source(name)
+
+    def belief(self, name: str):
+        return self._inner.belief(name)
+
     @property
     def held_pose_uncertainty(self) -> tuple[float, float]:
         """The inner model's, plus this model's own noise bound (it also moves held parts)."""

@@ -44,6 +44,15 @@ def object_rows(suite: SuiteSpec, records: Sequence[TrialRecord],
 def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequence[str],
                  machine: dict[str, Any] | None = None) -> dict[str, Any]:
     s = summarize(records)
+    pose_errors: list[dict[str, Any]] = []
+    if suite.perception:
+        from arch_bt.suite.pose_errors import suite_error_table
+        from arch_bt.tasks import load_task
+
+        task = load_task(suite.task)
+        receptacles = {p: task.part(p).goal.receptacle for p in task.movable_parts
+                       if task.part(p).goal is not None}
+        pose_errors = suite_error_table((r.trace for r in records), receptacles)
     return {
         "suite": {"name": suite.name, "file": suite.file, "task": str(suite.task),
                   "tree": str(suite.tree), "policy": asdict(suite.policy)
@@ -54,6 +63,7 @@ def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequen
         "summary": asdict(s) | {"real_time_factor": s.real_time_factor},
         "objects": object_rows(suite, records, parts),
         "failures": failure_counts(records),
+        "pose_errors": pose_errors,
         "machine": machine or {},
         "trials": [record_to_json(r) for r in records],
     }
@@ -81,6 +91,14 @@ def _tables(report: dict[str, Any]) -> list[tuple[str, list[list[str]]]]:
            ("Timing", timing)]
     if len(fails) > 1:
         out.append(("Failure reasons (primitive:reason)", fails))
+    if report.get("pose_errors"):
+        out.append(("Estimation error when acting (belief vs truth; mm, deg)", _table(
+            ["moment", "role", "source", "n", "median", "p90", "max", "median xy",
+             "median z (believed - true)", "median tilt"],
+            [[r["at"], r["role"], r["source"], str(r["n"]), f"{r['median_mm']:.1f}",
+              f"{r['p90_mm']:.1f}", f"{r['max_mm']:.1f}", f"{r['median_xy_mm']:.1f}",
+              f"{r['median_z_mm']:+.1f}", f"{r['median_tilt_deg']:.1f}"]
+             for r in report["pose_errors"]])))
     return out
 
 

@@ -215,6 +215,9 @@ class InsertSkill:
                 if err.within(tol):
                     ctl.hold()
                     ctx.world.state.mark_done(params.part)
+                    # home: from now on the part is where its goal is on its receptacle (the
+                    # assembly's geometry), not where a camera would put it
+                    ctx.world.assembled(params.part, frames.goal)
                     details = dict(steps=k, seconds=k * be.control_dt, peak_force=peak,
                                    remaining=err.remaining, lateral=err.lateral, angle=err.angle)
                     if params.release:

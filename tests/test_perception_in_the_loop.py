@@ -1,0 +1,213 @@
+"""Perception in the loop (issue 17): beliefs with their source, the arm's own occlusion,
+looking again before acting, assembled parts known from the assembly's geometry, the oracle
+acting on what the robot believes, re-estimation after a failure, and the report's table of
+estimation errors when acting."""
+
+from __future__ import annotations
+
+import io
+import json
+import textwrap
+
+import numpy as np
+import pytest
+
+from arch_bt.engine import OraclePolicy, TraceWriter, read_trace, run_episode
+from arch_bt.engine.arbiter import Observation, Option
+from arch_bt.geometry import Pose
+from arch_bt.skill import Violation
+from arch_bt.suite.pose_errors import error_table, trace_samples
+from tests.conftest import REPO
+from tests.test_engine_fakes import fake_context, fake_engine, write_tree
+
+
+def _opt(skill, part="leg_1", ok=True, why="collision"):
+    return Option(f"{skill}({part})", skill.lower(), 0, skill, {"part": part}, {"part": part}, ok,
+                  () if ok else (Violation(why, "infeasible"),))
+
+
+def _obs(held, trigger="after_success"):
+    return Observation(0, 0.0, Pose(), 0.03, np.zeros(6), held, frozenset(), {}, trigger)
+
+
+def test_oracle_puts_the_part_down_when_its_insertion_cannot_start():
+    ctx = fake_context()
+    ctx.backend.held = "leg_1"
+    ctx.world.state.held = "leg_1"
+    d = OraclePolicy(ctx).decide(_obs("leg_1"), [_opt("INSERT", ok=False), _opt("PLACE")], [])
+    assert d.choice == "PLACE(leg_1)" and "infeasible" in d.reason
+    d = OraclePolicy(ctx).decide(_obs("leg_1"), [_opt("INSERT"), _opt("PLACE")], [])
+    assert d.choice == "INSERT(leg_1)"  # feasible: insert first
+
+
+def test_oracle_grasps_again_a_part_the_robot_believes_it_lost():
+    """The fingers truly hold leg_1, but GRASP judged the grasp slipped: the robot believes its
+    hand is empty, so the oracle (which knows better) still acts on that belief."""
+    ctx = fake_context()
+    ctx.backend.held = "leg_1"  # the truth
+    ctx.world.state.held = None  # the booking
+    options = [_opt("GRASP"), _opt("INSERT", ok=False, why="not_holding"),
+               _opt("PLACE", ok=False, why="not_holding")]
+    d = OraclePolicy(ctx).decide(_obs(None, "after_failure"), options, [])
+    assert d.choice == "GRASP(leg_1)" and "does not believe" in d.reason
+
+
+ARBITER = textwrap.dedent(f"""\
+    schema: arch-bt/tree/1
+    task: {REPO}/tasks/beam.yaml
+    root:
+      arbiter:
+        name: assemble
+        args: {{part: pending_parts}}
+        until: {{condition: {{check: all_done}}}}
+        max_decisions: 40
+        max_failures: 3
+        options:
+          - primitive: {{skill: GRASP, params: {{part: "{{part}}"}}}}
+          - primitive: {{skill: INSERT, params: {{part: "{{part}}"}}}}
+    """)
+
+
+def test_the_arbiter_re_estimates_after_every_failed_primitive(tmp_path):
+    eng, _ = fake_engine(jams={"leg_2": 2})
+    tree = eng.build(eng.load(write_tree(tmp_path, ARBITER)))
+    ctx = fake_context()
+    calls = []
+    ctx.world.refresh = lambda names=None: calls.append(names)
+    res = run_episode(tree, ctx, OraclePolicy(ctx), trace=TraceWriter(io.StringIO()), seed=1)
+    assert res.ok
+    assert calls == [None, None]  # two jams, two full re-estimations, nothing else
+
+
+def _snapshot(at, part, est, truth, sources, held=None):
+    return {"type": "snapshot", "at": at, "part": part, "t": 1.0, "held": held,
+            "estimated": est, "parts": truth, "sources": sources}
+
+
+def test_the_error_table_groups_by_moment_role_and_source(tmp_path):
+    q = [0.0, 0.0, 0.0, 1.0]
+    truth = {"leg_1": [0.5, 0.1, 0.06, *q], "foot_1": [0.4, 0.0, 0.02, *q]}
+    est = {"leg_1": [0.503, 0.1, 0.058, *q], "foot_1": [0.4, 0.0, 0.02, *q]}
+    recs = [_snapshot("GRASP start", "foot_1", est, truth, {"foot_1": "camera", "leg_1": "assembled"}),
+            _snapshot("INSERT start", "foot_1", est, truth, {"foot_1": "hand", "leg_1": "assembled"},
+                      held="foot_1")]
+    p = tmp_path / "trace.jsonl"
+    p.write_text("\n".join(json.dumps(r) for r in recs))
+    samples = trace_samples(p, {"foot_1": "leg_1", "leg_1": "base"})
+    rows = {(r["at"], r["role"], r["source"]): r for r in error_table(samples)}
+    assert set(rows) == {("GRASP start", "part", "camera"), ("INSERT start", "part", "hand"),
+                         ("INSERT start", "receptacle", "assembled")}
+    r = rows[("INSERT start", "receptacle", "assembled")]
+    assert r["median_mm"] == pytest.approx(np.hypot(3.0, 2.0), abs=1e-6)
+    assert r["median_xy_mm"] == pytest.approx(3.0, abs=1e-6)
+    assert r["median_z_mm"] == pytest.approx(-2.0, abs=1e-6)  # believed lower than true
+    assert rows[("GRASP start", "part", "camera")]["median_mm"] == pytest.approx(0.0)
+
+
+# ---------------------------------------------------------------- with the simulator
+
+def _beam():
+    from arch_bt.backends.scene import build_scene
+    from arch_bt.tasks import load_task
+
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    return task, build_scene(task, seed=0)
+
+
+def _hover_over(be, pose: Pose, height: float):
+    from skills.cartesian import move_linear
+
+    ee = be.ee_pose()
+    move_linear(be, Pose((float(pose.p[0]), float(pose.p[1]), float(pose.p[2] + height)),
+                         ee.orientation), speed=0.3)
+
+
+@pytest.mark.sim
+def test_an_estimate_of_a_part_the_arm_hides_does_not_replace_the_belief():
+    from perception.world import PerceptionWorld, PoseSource
+
+    task, scene = _beam()
+    try:
+        be = scene.backend
+        world = PerceptionWorld(be, task)
+        before = world.belief("leg_1")
+        assert before.source is PoseSource.CAMERA and not world.needs_look("leg_1")
+        _hover_over(be, be.body_pose("leg_1"), 0.12)  # the hand between camera and leg
+        world.refresh(["leg_1"])
+        after = world.belief("leg_1")
+        assert not world.seen("leg_1") and after.occlusion > world.max_occlusion
+        assert after.pose.distance_to(before.pose)[0] < 1e-12  # kept
+        assert after.stale and world.needs_look("leg_1")
+        be.command_joint_positions(np.array(task.workcell.robot.home))
+        be.step(250)  # the arm back out of the view
+        world.refresh(["leg_1"])
+        assert world.seen("leg_1") and not world.needs_look("leg_1")
+        assert world.belief("leg_1").occlusion <= world.max_occlusion
+    finally:
+        scene.close()
+
+
+@pytest.mark.sim
+def test_an_assembled_part_is_where_its_goal_is_until_the_camera_contradicts_it():
+    from perception.world import PerceptionWorld, PoseSource
+
+    task, scene = _beam()
+    try:
+        be = scene.backend
+        world = PerceptionWorld(be, task)
+        truth = be.body_pose("leg_1")
+        booked = Pose(tuple((truth.p + [0.0, 0.0, 0.004]).tolist()), truth.orientation)
+        world.state.mark_done("leg_1")
+        world.assembled("leg_1", booked)
+        world.refresh()
+        b = world.belief("leg_1")
+        assert b.source is PoseSource.ASSEMBLED and b.pose.distance_to(booked)[0] < 1e-12
+        assert world.contradicted("leg_1") is None and "leg_1" in world.state.done
+        # the part is elsewhere (moved here as test set-up): the camera withdraws the booking
+        be.reset_body_pose("leg_1", Pose(tuple((truth.p + [0.05, 0.0, 0.0]).tolist()),
+                                         truth.orientation))
+        world.refresh(["leg_1"])
+        assert world.contradicted("leg_1")["lateral_m"] > 0.04
+        assert "leg_1" not in world.state.done
+        assert world.belief("leg_1").source is PoseSource.CAMERA
+    finally:
+        scene.close()
+
+
+@pytest.mark.sim
+def test_grasp_looks_again_at_a_part_it_last_saw_under_the_arm(tmp_path):
+    """A belief marked stale (the arm hid the part when it was asked for) makes GRASP move the
+    arm out of the view and estimate again before planning: the trace's GRASP result says it
+    looked, and the grasp is planned on a camera pose."""
+    from arch_bt.engine import Clock, Engine, EngineContext, EventBus
+    from perception.world import PerceptionWorld
+    from skills.library import default_skills
+    from skills.motion import MotionServices
+
+    task, scene = _beam()
+    try:
+        be = scene.backend
+        world = PerceptionWorld(be, task)
+        _hover_over(be, be.body_pose("leg_1"), 0.12)
+        world.refresh(["leg_1"])
+        assert world.needs_look("leg_1")
+        tree_file = write_tree(tmp_path, textwrap.dedent(f"""\
+            schema: arch-bt/tree/1
+            task: {REPO}/tasks/beam.yaml
+            root:
+              primitive: {{skill: GRASP, params: {{part: leg_1}}}}
+            """))
+        engine = Engine(default_skills())
+        tree = engine.build(engine.load(tree_file, task=task), task=task)
+        clock = Clock(float(be.control_dt))
+        ctx = EngineContext(be, world, task, motion=MotionServices.build(task, seed=0),
+                            clock=clock, events=EventBus(clock))
+        out = tmp_path / "t.jsonl"
+        with open(out, "w") as f:
+            res = run_episode(tree, ctx, None, trace=TraceWriter(f), seed=0, horizon=4000)
+        assert res.ok, res.reason
+        end = read_trace(out).of_type("primitive_end")[-1]
+        assert end["details"]["looked"] is True and end["details"]["pose_source"] == "camera"
+        assert world.state.held == "leg_1"
+    finally:
+        scene.close()
