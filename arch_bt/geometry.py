@@ -5,6 +5,7 @@ Pure numpy so that the core (task files, CAD, tree engine) never needs a simulat
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,6 +87,28 @@ def rotation_angle(R: np.ndarray) -> float:
     """Angle (rad) of a rotation matrix."""
     c = (np.trace(R) - 1.0) / 2.0
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def symmetric_rotation_angle(Ra: np.ndarray, Rb: np.ndarray, z_order: int = 1,
+                             flip: np.ndarray | None = None) -> float:
+    """Smallest angle (rad) between the orientations ``Ra`` and ``Rb @ S`` over a part's
+    symmetries ``S``: turns about part z by 2 pi / ``z_order`` (any turn for 0), and the
+    ``flip`` rotation (a half turn about a horizontal part axis, ``PartGeometry.flip``) with
+    them. A part's frame is a label; a star turned by a fifth, or a hexagon peg upside down, is
+    the same object in the same place."""
+    D = np.asarray(Ra, float).T @ np.asarray(Rb, float)
+    flips = [np.eye(3)] + ([np.asarray(flip, float)] if flip is not None else [])
+    best = math.pi
+    for F in flips:
+        M = D @ F
+        if z_order == 0:  # continuous: what remains is the tilt of the z axes
+            best = min(best, float(np.arccos(np.clip(M[2, 2], -1.0, 1.0))))
+            continue
+        for k in range(max(1, z_order)):
+            a = 2.0 * math.pi * k / max(1, z_order)
+            c, s = math.cos(a), math.sin(a)
+            best = min(best, rotation_angle(M @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])))
+    return best
 
 
 @dataclass(frozen=True)

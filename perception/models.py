@@ -82,10 +82,10 @@ def model_from_geometry(geom: PartGeometry, spacing_m: float = 0.0015, seed: int
 
     The symmetry axis goes through the samples' centroid (the part origin is the profile's
     bounding-box centre, which is not on the 5-fold axis of the star). The declared symmetry
-    (``z_symmetry_order``, ``flip_symmetric`` = about part x) is checked against the shape and,
+    (``z_symmetry_order``, ``flip_symmetric`` about ``flip_axis_deg``) is checked against the shape and,
     with ``detect_symmetry``, replaced by the measured one when they differ (logged): a symmetry
-    the metadata misses (the star is symmetric under 180 deg about its y axis) makes a correct
-    estimate look 180 deg wrong, and a declared one the shape lacks hides real errors."""
+    the metadata misses (the star and the arch are symmetric under 180 deg about their y axes,
+    now declared) makes a correct estimate look 180 deg wrong, and a declared one the shape lacks hides real errors."""
     if not 0.0002 <= spacing_m <= 0.02:
         raise PerceptionConfigError(f"spacing_m: {spacing_m} is out of range [0.0002, 0.02]")
     mesh = geom.visual_mesh()
@@ -95,7 +95,8 @@ def model_from_geometry(geom: PartGeometry, spacing_m: float = 0.0015, seed: int
         pts, nrm = pts[outer], nrm[outer]
     centre = _symmetry_centre(mesh.vertices, mesh.faces)
     model = ModelCloud(geom.name, pts, nrm, int(geom.z_symmetry_order),
-                       0.0 if geom.flip_symmetric else None, centre, spacing_m)
+                       math.radians(geom.flip_axis_deg) if geom.flip_symmetric else None,
+                       centre, spacing_m)
     if detect_symmetry:
         order, flip = measure_symmetry(mesh.vertices, mesh.faces, centre)
         if (order, flip is None) != (model.z_symmetry_order, model.flip_axis is None):

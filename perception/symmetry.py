@@ -8,8 +8,9 @@ are rigid transforms of the part frame ``S`` with ``shape(T @ S) == shape(T)``; 
 translation when the part origin is not on the axis (the star's origin is its bounding-box
 centre).
 
-The CAD metadata under-declares (``PartGeometry`` says the star and the arch have no flip
-symmetry, yet both map onto themselves under 180 deg about part y), so the group is read off the
+The CAD metadata used to under-declare (``PartGeometry`` said the star and the arch had no flip
+symmetry, yet both map onto themselves under 180 deg about part y; now declared with
+``flip_axis_deg``), so the group is read off the
 shape: :func:`measure_point_symmetry` tests candidate maps on the model's own point set
 (:func:`is_symmetry`), and :func:`with_true_symmetry` replaces an incomplete declaration.
 :func:`perception.models.model_from_geometry` already measures it on the mesh; a model built

@@ -60,27 +60,61 @@ class Reorient:
 
     Params: ClassVar[type]
 
-    def stand_pose(self, ctx, params, tcp_from_part: Pose) -> Pose:
-        """Upright peg pose in the fixture: tip on the base plate, its side ``wall_gap`` from the
-        wall; yaw such that the fingers (TCP y) stay parallel to the wall."""
+    def stand_pose(self, ctx, params, tcp_from_part: Pose, turn: float = 0.0,
+                   flip: bool = False) -> Pose:
+        """Upright peg pose in the fixture: its lowest point ``drop`` above the base plate, its
+        side ``wall_gap`` from the wall; part x along the wall (the fingers, TCP y, stay
+        parallel to it), turned by ``turn`` about part z and, for a flip-symmetric peg,
+        ``flip``-ped end for end: the same object in the same place under another name of its
+        frame (a perceived symmetric peg's frame is only a label, see :meth:`stand_poses`)."""
         geom = ctx.task.geometry(params.part)
         F = fixture_pose(ctx) @ slot_site()
-        lo, hi = geom.bounds()
-        # the held peg's axis is TCP-horizontal; standing it up turns the TCP to horizontal too
         R_fix = F.rotation
-        # part z up; part x along the fixture's y (parallel to the wall)
         x = R_fix[:, 1]
         z = np.array([0.0, 0.0, 1.0])
         y = np.cross(z, x)
-        R = np.column_stack([x, y, z])
-        half = float(max(abs(lo[1]), abs(hi[1])))  # part y extent faces the wall
+        S = Pose.from_xyz_rpy((0.0, 0.0, 0.0), (0.0, 0.0, turn))
+        if flip and geom.flip is not None:
+            S = S @ geom.flip
+        R = np.column_stack([x, y, z]) @ S.rotation
+        V = np.concatenate(geom.collision) @ S.rotation.T  # vertices in the standing frame
+        half = float(V[:, 1].max())  # part +y faces the wall: its nearest point to it
         wall_face_x = 0.007  # fixture frame: the wall's inner face (plate thickness)
         slot = F.p
         offset = (wall_face_x + params.wall_gap + half) - slot_site().p[0]
         centre = slot + R_fix[:, 0] * offset
-        tip_z = geom.sites["tip"].p[2]
-        pos = np.array([centre[0], centre[1], slot[2] - tip_z + params.drop])
+        pos = np.array([centre[0], centre[1], slot[2] - float(V[:, 2].min()) + params.drop])
         return Pose(tuple(pos.tolist()), tuple(matrix_to_quat(R).tolist()))
+
+    def stand_poses(self, ctx, params, tcp_from_part: Pose) -> list[Pose]:
+        """The stand poses that put the same object in the fixture, nominal first: each turn
+        of the peg's z symmetry (a quarter turn apart for a round one) and, when it is the same
+        upside down, each of those flipped. Which of them the arm reaches depends on the grasp
+        and on how the frame of the held part was named (by the camera, modulo symmetry)."""
+        geom = ctx.task.geometry(params.part)
+        order = geom.z_symmetry_order
+        n = 4 if order == 0 else max(1, order)
+        turns = [2.0 * math.pi * k / n for k in range(n)]
+        flips = (False, True) if geom.flip_symmetric else (False,)
+        return [self.stand_pose(ctx, params, tcp_from_part, t, f) for f in flips for t in turns]
+
+    def _reachable_stand(self, ctx, params, tcp_from_part: Pose) -> tuple[Pose | None, str]:
+        """The first stand pose whose approach and release poses the arm reaches holding the
+        part with this grasp (the caller attaches the part in the collision world), or why
+        none."""
+        mo = ctx.motion
+        why = "no stand pose"
+        for stand in self.stand_poses(ctx, params, tcp_from_part):
+            target = stand @ tcp_from_part.inverse()
+            for dz in (PLACE_APPROACH, _place_clearance(params)):
+                up = Pose(tuple((target.p + [0.0, 0.0, dz]).tolist()), target.orientation)
+                ans = mo.ik(ctx.backend, up)
+                if not ans.ok:
+                    why = f"fixture pose {ans.reason}: {ans.message}"
+                    break
+            else:
+                return stand, ""
+        return None, why
 
     def preconditions(self, ctx, params) -> list[Violation]:
         if services_of(ctx) is None:
@@ -105,8 +139,9 @@ class Reorient:
             if not r.ok:
                 return r
         mo = ctx.motion
-        stand = self.stand_pose(ctx, params, mo.tcp_from_held)
-        # the held peg's axis must point down: choose the in-hand flip that makes part z up
+        stand, _ = self._reachable_stand(ctx, params, mo.tcp_from_held)
+        if stand is None:  # none reachable: the nominal one, whose PLACE says why
+            stand = self.stand_pose(ctx, params, mo.tcp_from_held)
         r = yield from Place().execute(ctx, Place.Params(params.part, stand, approach=PLACE_APPROACH,
                                                          clearance=_place_clearance(params),
                                                          tol_pos=0.02, tol_rot_deg=20.0))
@@ -127,15 +162,9 @@ class Reorient:
         mo = ctx.motion
         part_pose = ctx.world.part_pose(params.part)
         tcp_from_part = tcp.inverse() @ part_pose
-        target = self.stand_pose(ctx, params, tcp_from_part) @ tcp_from_part.inverse()
         mo.attach(params.part, tcp_from_part)
         try:
-            for dz in (PLACE_APPROACH, _place_clearance(params)):
-                up = Pose(tuple((target.p + [0.0, 0.0, dz]).tolist()), target.orientation)
-                ans = mo.ik(ctx.backend, up)
-                if not ans.ok:
-                    return f"fixture pose {ans.reason}: {ans.message}"
-            return ""
+            return self._reachable_stand(ctx, params, tcp_from_part)[1]
         finally:
             mo.detach(part_pose)
 
@@ -143,6 +172,8 @@ class Reorient:
         if ctx.world.state.held != params.part:
             return [Violation("grasp_missed", f"{params.part!r} is not held after REORIENT")]
         z = ctx.world.part_pose(params.part).rotation[2, 2]
+        if ctx.task.geometry(params.part).flip_symmetric:
+            z = abs(z)  # the same object upside down
         tilt = math.degrees(math.acos(float(np.clip(z, -1, 1))))
         if tilt > params.upright_tol_deg:
             return [Violation("not_upright", f"{params.part!r} is {tilt:.0f} deg from upright")]

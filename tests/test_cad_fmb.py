@@ -144,9 +144,11 @@ def test_stepped_pegs_put_the_prongs_at_minus_z(shape):
 
 def test_symmetries():
     sym = {s: (fmb_peg(s).z_symmetry_order, fmb_peg(s).flip_symmetric) for s in FMB_SHAPES}
-    assert sym["hexagon"] == (6, True) and sym["star"] == (5, False)
+    assert sym["hexagon"] == (6, True) and sym["star"] == (5, True)
     assert sym["circle"] == (0, True) and sym["3prong"] == (3, False)
-    assert sym["arch"][0] == 1 and sym["rectangle"] == (2, True)
+    assert sym["arch"] == (1, True) and sym["rectangle"] == (2, True)
+    # the star and the arch turn end for end about part y, the others about part x
+    assert {s for s in FMB_SHAPES if fmb_peg(s).flip_axis_deg == 90.0} == {"star", "arch"}
 
 
 def test_non_convex_pegs_collide_as_their_real_shape():

@@ -211,3 +211,64 @@ def test_grasp_looks_again_at_a_part_it_last_saw_under_the_arm(tmp_path):
         assert world.state.held == "leg_1"
     finally:
         scene.close()
+
+
+# ---------------------------------------------------------------- symmetric parts' frames
+
+def test_a_symmetric_part_s_frame_is_a_label_not_an_error():
+    import math
+
+    from arch_bt.cad.fmb import fmb_peg
+    from arch_bt.geometry import symmetric_rotation_angle
+
+    star, hexagon = fmb_peg("star"), fmb_peg("hexagon")
+    turned = Pose.from_xyz_rpy((0, 0, 0), (0, 0, math.radians(144))).rotation
+    assert symmetric_rotation_angle(np.eye(3), turned, star.z_symmetry_order) == pytest.approx(0, abs=1e-9)
+    assert symmetric_rotation_angle(np.eye(3), turned, 1) == pytest.approx(math.radians(144))
+    upside_down = hexagon.flip.rotation
+    assert symmetric_rotation_angle(np.eye(3), upside_down, 6, hexagon.flip.rotation) == pytest.approx(0, abs=1e-9)
+    assert symmetric_rotation_angle(np.eye(3), upside_down, 6) == pytest.approx(math.pi)
+    tilted = Pose.from_xyz_rpy((0, 0, 0), (math.radians(10), 0, 0)).rotation
+    assert symmetric_rotation_angle(np.eye(3), tilted, 0, hexagon.flip.rotation) == pytest.approx(math.radians(10))
+
+
+def test_a_flip_symmetric_peg_seated_upside_down_is_inserted():
+    from arch_bt.engine.conditions import insertion_error
+    from arch_bt.tasks import load_task
+
+    task = load_task(REPO / "tasks" / "fmb.yaml")
+    ctx = fake_context(task)
+    goal = task.goal_pose("hexagon")
+    ctx.backend.poses["hexagon"] = goal @ task.geometry("hexagon").flip
+    assert insertion_error(task, ctx.world, "hexagon").within(task.part("hexagon").tolerances)
+    ctx.backend.poses["3prong"] = task.goal_pose("3prong") @ Pose((0, 0, 0), (1.0, 0, 0, 0))
+    assert not insertion_error(task, ctx.world, "3prong").within(task.part("3prong").tolerances)
+
+
+@pytest.mark.parametrize("shape", ["hexagon", "star", "3prong"])
+def test_every_stand_pose_in_the_fixture_stands_the_same_object_against_the_wall(shape):
+    """The alternatives REORIENT tries (each symmetric turn, and end for end where the shape
+    allows) are the same object, tip down on the plate, ``wall_gap`` from the wall."""
+    from scipy.spatial import cKDTree
+
+    from arch_bt.tasks import load_task
+    from skills.reorient import Reorient, fixture_pose, slot_site
+
+    task = load_task(REPO / "tasks" / "fmb.yaml")
+    ctx = fake_context(task)
+    geom = task.geometry(shape)
+    params = Reorient.Params(shape)
+    poses = Reorient().stand_poses(ctx, params, Pose())
+    n = geom.z_symmetry_order or 4
+    assert len(poses) == n * (2 if geom.flip_symmetric else 1)
+    from perception.models import model_from_geometry
+
+    surface = model_from_geometry(geom, spacing_m=0.0006, detect_symmetry=False).points
+    away = (fixture_pose(ctx) @ slot_site()).rotation[:, 0]  # from the wall into the fixture
+    clouds = [P.transform_points(surface) for P in poses]
+    ref = cKDTree(clouds[0] - clouds[0].mean(axis=0))
+    for c in clouds:
+        d, _ = ref.query(c - c.mean(axis=0))
+        assert float(np.percentile(d, 99)) < 1.0e-3, f"{shape}: another shape ({np.max(d) * 1e3:.1f} mm)"
+        assert float(c[:, 2].min()) == pytest.approx(float(clouds[0][:, 2].min()), abs=1e-4)
+        assert float((c @ away).min()) == pytest.approx(float((clouds[0] @ away).min()), abs=1e-3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -81,20 +82,23 @@ HALF_TURN_Y = np.diag([-1.0, 1.0, -1.0])
 
 
 @pytest.mark.parametrize("shape", ["star", "arch"])
-def test_the_half_turn_about_y_the_cad_does_not_declare_is_measured_from_the_points(shape):
+def test_the_half_turn_about_y_is_declared_and_agrees_with_the_points(shape):
     geom = build_part("fmb_peg", {"shape": shape}, None)
-    assert not geom.flip_symmetric  # the CAD metadata is incomplete
-    m = model_from_geometry(geom, detect_symmetry=False)
-    assert m.flip_axis is None
+    assert geom.flip_symmetric and geom.flip_axis_deg == 90.0  # about part y
+    assert np.allclose(geom.flip.rotation, HALF_TURN_Y)
+    declared = model_from_geometry(geom, detect_symmetry=False)
+    assert declared.flip_axis == pytest.approx(math.pi / 2)
+    m = replace(declared, flip_axis=None)  # as the CAD used to declare it
     assert is_symmetry(m, _turn(m, HALF_TURN_Y))
     assert not is_symmetry(m, _turn(m, np.diag([1.0, -1.0, -1.0])))  # about x: not
     order, flip = measure_point_symmetry(m)
-    assert order == {"star": 5, "arch": 1}[shape] and flip is not None
+    assert order == {"star": 5, "arch": 1}[shape] and flip is not None  # one of its axes
     fixed = with_true_symmetry(m)
     truth = Pose.from_xyz_rpy((0.5, -0.2, 0.02), (math.pi / 2, 0.1, 0.7))
     est = truth @ Pose.from_matrix(_turn(m, HALF_TURN_Y))
-    t, r = pose_error(est, truth, fixed)
-    assert t < 1e-9 and r < 1e-6  # the same surface: no error
+    for model in (fixed, declared):
+        t, r = pose_error(est, truth, model)
+        assert t < 1e-9 and r < 1e-6  # the same surface: no error
     assert math.degrees(pose_error(est, truth, m)[1]) == pytest.approx(180, abs=1e-6)
 
 

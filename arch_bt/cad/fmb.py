@@ -85,6 +85,7 @@ class PegSection:
     # corners 8.7 mm off the grasp axis; along y one pad lies flat on the base's straight edge
     # and the other on the opposite corner, both on the axis).
     grasp_closing: str = "x"
+    flip_axis_deg: float = 0.0  # the flip's axis from part x (the star and the arch: part y)
 
 
 def _hexagon() -> PegSection:
@@ -109,7 +110,7 @@ def _star() -> PegSection:
     pts[:, 1] -= r_out * (1 - math.cos(math.radians(36))) / 2  # bbox centre at the origin
     if abs(extent(pts)[1] - height) > 0.01:
         raise GeometryError("star: outer radius inconsistent with the README bbox")
-    return PegSection((pts,), None, 1.0, 5, False)
+    return PegSection((pts,), None, 1.0, 5, True, flip_axis_deg=90.0)
 
 
 def _circle() -> PegSection:
@@ -133,7 +134,7 @@ def _arch() -> PegSection:
             [[r, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]],
         ]
     )
-    return PegSection((pts,), None, 1.0, 1, False)
+    return PegSection((pts,), None, 1.0, 1, True, flip_axis_deg=90.0)
 
 
 def _rectangle() -> PegSection:
@@ -244,6 +245,7 @@ def fmb_peg(shape: str, length_mm: float = 100.0) -> PartGeometry:
         },
         z_symmetry_order=sec.z_symmetry_order,
         flip_symmetric=sec.flip_symmetric,
+        flip_axis_deg=sec.flip_axis_deg,
         grasp_width=grasp_w * MM,
     )
 

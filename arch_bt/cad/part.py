@@ -15,6 +15,7 @@ A goal pose is ``receptacle_pose @ site @ Pose((0, 0, -depth)) @ part.sites["tip
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -37,7 +38,8 @@ class PartGeometry:
     analytic_volume: float | None = None  # m^3, from the construction (profile area x length)
     sites: Mapping[str, Pose] = field(default_factory=dict)
     z_symmetry_order: int = 1  # rotational symmetry about part z; 0 = continuous
-    flip_symmetric: bool = False  # symmetric under 180 deg about part x
+    flip_symmetric: bool = False  # symmetric under 180 deg about a horizontal part axis:
+    flip_axis_deg: float = 0.0  # ... at this angle from part x (about z), through the origin
     grasp_width: float | None = None  # m across the fingers at `grasp`; None if never picked
 
     def __post_init__(self) -> None:
@@ -57,6 +59,15 @@ class PartGeometry:
         object.__setattr__(self, "sites", MappingProxyType(dict(self.sites)))
         if self.z_symmetry_order < 0:
             raise GeometryError(f"part {self.name!r}: z_symmetry_order must be >= 0")
+
+    @property
+    def flip(self) -> Pose | None:
+        """The part-frame half turn that maps the shape onto itself (None: none does): the same
+        object upside down, whatever its frame says."""
+        if not self.flip_symmetric:
+            return None
+        a = math.radians(self.flip_axis_deg)
+        return Pose((0.0, 0.0, 0.0), (math.cos(a), math.sin(a), 0.0, 0.0))
 
     def volume(self) -> float:
         """Volume of the closed solids (m^3)."""

@@ -106,10 +106,21 @@ def insertion_error(task: Any, world: Any, part: str) -> InsertionError:
     is home, even where its frame origin is off that axis, as the FMB star's is)."""
     goal = goal_relative_to_receptacle(task, world, part)
     axis = joint_axis_in_part(task, part)
-    d = (goal @ axis).inverse() @ (world.part_pose(part) @ axis)
-    z = d.rotation[:, 2]
-    tilt = math.acos(float(np.clip(z[2], -1.0, 1.0)))
-    return InsertionError(float(d.p[2]), float(np.hypot(d.p[0], d.p[1])), tilt)
+    pose = world.part_pose(part)
+    poses = [pose]
+    flip = task.geometry(part).flip
+    if flip is not None:
+        # the same object upside down (a hexagon peg, a leg): its frame is only a label
+        poses.append(pose @ flip)
+    best = None
+    for P in poses:
+        d = (goal @ axis).inverse() @ (P @ axis)
+        z = d.rotation[:, 2]
+        tilt = math.acos(float(np.clip(z[2], -1.0, 1.0)))
+        e = InsertionError(float(d.p[2]), float(np.hypot(d.p[0], d.p[1])), tilt)
+        if best is None or e.tilt < best.tilt:
+            best = e
+    return best
 
 
 # --- built-in conditions -----------------------------------------------------------------------

@@ -47,8 +47,10 @@ def _scores(options: Sequence[Option], chosen: str | None) -> dict[str, float]:
     return out
 
 
-def _upright(pose: Any, cos_min: float = 0.9) -> bool:
-    return float(pose.rotation[2, 2]) >= cos_min
+def _upright(pose: Any, cos_min: float = 0.9, flip_symmetric: bool = False) -> bool:
+    """Part z within ~25 deg of up (either way for a part that is the same upside down)."""
+    z = float(pose.rotation[2, 2])
+    return (abs(z) if flip_symmetric else z) >= cos_min
 
 
 def _pick(options: Sequence[Option], skill: str, part: str | None,
@@ -171,7 +173,8 @@ class OraclePolicy:
             wants.append(("GRASP", target, f"{target} is in the hand but the robot does not "
                                            "believe it: grasp it again"))
         elif held == target:
-            if _upright(self._true.part_pose(target)):
+            if _upright(self._true.part_pose(target),
+                        flip_symmetric=task.geometry(target).flip_symmetric):
                 if fails_in_row >= self.insert_retries:
                     wants.append(("PLACE", target, f"{fails_in_row} inserts failed: put down, "
                                                    "regrasp"))
@@ -181,6 +184,15 @@ class OraclePolicy:
                 wants.append(("PLACE", target, f"INSERT {target} is infeasible from this grasp: "
                                                "put it down, regrasp"))
             else:
+                last = next((r for r in reversed(history) if r.part == target
+                             and r.outcome is not None), None)
+                put_downs = sum(1 for r in history if r.skill == "PLACE" and r.part == target)
+                if last is not None and last.skill == "REORIENT" and last.outcome == "failure" \
+                        and put_downs < self.put_downs:
+                    # the fixture pose was out of reach from this grasp (the same failure would
+                    # repeat): put the part down; REORIENT then grasps it for the fixture
+                    wants.append(("PLACE", target, f"REORIENT {target} failed from this grasp: "
+                                                   "put it down, reorient from a new grasp"))
                 wants.append(("REORIENT", target, f"holding {target} on its side"))
                 # a tree without REORIENT (no fixture for this part): the insertion itself can
                 # turn the part upright with the hand (its pre-insert pose follows the grasp)
@@ -188,7 +200,6 @@ class OraclePolicy:
                                                 "the side grasp"))
                 # else put it down, standing up if the hand can (PLACE without a pose); a part
                 # that came back on its side from that many put-downs cannot be stood up so
-                put_downs = sum(1 for r in history if r.skill == "PLACE" and r.part == target)
                 if put_downs < self.put_downs:
                     wants.append(("PLACE", target, f"cannot reorient {target}: put it down "
                                                    "(standing, if the hand can) and regrasp"))
@@ -197,6 +208,10 @@ class OraclePolicy:
                 why = (f"booked as holding {booked}" if booked != target else
                        f"booked as holding {target}, which is not in the hand: open it")
                 wants.append(("PLACE", booked, why))
+            if not _upright(self._true.part_pose(target),
+                            flip_symmetric=task.geometry(target).flip_symmetric):
+                # lying: REORIENT grasps it with a grasp from which the fixture is reachable
+                wants.append(("REORIENT", target, f"{target} lies on its side: reorient it"))
             wants.append(("GRASP", target, f"{target} is the next part"))
         for skill, part, why in wants:
             d = choose(_pick(options, skill, part), why)

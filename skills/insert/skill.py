@@ -228,7 +228,8 @@ class InsertSkill:
                         # world model can tell: a camera cannot see how deep a prism sits in its
                         # socket (the visible part slides along the axis unobserved), and its
                         # re-estimates called seated legs "pulled out" (13 of 20 beam_perception
-                        # trials); with perception the booking stands.
+                        # trials); with perception the camera only checks that the part did
+                        # not spring off (below).
                         ctx.world.refresh([params.part])
                         after = self._true_error(ctx, params.part)
                         if not after.within(tol):
@@ -237,6 +238,19 @@ class InsertSkill:
                                 "pulled_out", f"INSERT {params.part}: home, but after the release "
                                 f"{after.remaining * 1e3:.1f} mm short, {after.lateral * 1e3:.1f} mm "
                                 "off", **details)
+                    if params.release and ctx.world.source != "ground_truth":
+                        # a perception check after the release: the camera cannot say how deep
+                        # the part sits, but it can see one that sprang off its joint, beside
+                        # it or tilted (the world model then withdraws the booking)
+                        ctx.world.refresh([params.part])
+                        seen = ctx.world.contradicted(params.part)
+                        if seen:
+                            return SkillResult.failure(
+                                "pulled_out", f"INSERT {params.part}: home by the arm, but seen "
+                                f"{seen['lateral_m'] * 1e3:.1f} mm beside, "
+                                f"{seen['along_m'] * 1e3:.1f} mm along and "
+                                f"{math.degrees(seen['tilt_rad']):.1f} deg tilted from its goal "
+                                "after the release", **details)
                     return SkillResult.success(f"{params.part} inserted in {k * be.control_dt:.2f} s", **details)
                 if k % self.action_repeat == 0:
                     obs = build_observation(be, frames, w, prev)
