@@ -272,3 +272,25 @@ def test_every_stand_pose_in_the_fixture_stands_the_same_object_against_the_wall
         assert float(np.percentile(d, 99)) < 1.0e-3, f"{shape}: another shape ({np.max(d) * 1e3:.1f} mm)"
         assert float(c[:, 2].min()) == pytest.approx(float(clouds[0][:, 2].min()), abs=1e-4)
         assert float((c @ away).min()) == pytest.approx(float((clouds[0] @ away).min()), abs=1e-3)
+
+
+def test_oracle_regrasps_when_the_robot_s_idea_of_its_grasp_is_wrong():
+    """The part turned in the fingers (or was grasped from a poor estimate): the oracle reads
+    the true grasp, sees the robot's belief is off, and has it put the part down and regrasp
+    rather than insert from a grasp that cannot work."""
+    ctx = fake_context()
+    be = ctx.backend
+    be.held = "leg_1"
+    ctx.world.state.held = "leg_1"
+    truth = be.body_pose("leg_1")
+    options = [_opt("INSERT"), _opt("PLACE")]
+
+    def obs(believed):
+        return Observation(0, 0.0, be.ee_pose(), 0.03, np.zeros(6), "leg_1", frozenset(),
+                           {"leg_1": believed}, "after_success")
+
+    d = OraclePolicy(ctx).decide(obs(truth), options, [])
+    assert d.choice == "INSERT(leg_1)"
+    slid = Pose(tuple((truth.p + [0.0, 0.0, 0.006]).tolist()), truth.orientation)
+    d = OraclePolicy(ctx).decide(obs(slid), options, [])
+    assert d.choice == "PLACE(leg_1)" and "believes" in d.reason

@@ -20,6 +20,7 @@ proprioception).
 from __future__ import annotations
 
 import logging
+import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ import numpy as np
 from arch_bt.engine.arbiter import Decision, DecisionRecord, Observation, Option
 from arch_bt.engine.conditions import insertion_error
 from arch_bt.errors import ArchError
+from arch_bt.geometry import symmetric_rotation_angle
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +76,10 @@ class _TruePoses:
 
 
 GRASP_FAILS_BEFORE_SWITCHING = 2  # failed GRASPs of a part before another ready part goes first
+#: (m, rad) how far the robot's belief of the part in its hand may be from the truth before the
+#: oracle has it put the part down and regrasp instead of inserting (an FMB oval grasped from an
+#: estimate 7 deg off in yaw jammed five times in a row, turning further in the fingers each time)
+GRASP_BELIEF_TOL = (0.003, math.radians(4.0))
 
 
 class OraclePolicy:
@@ -117,6 +123,22 @@ class OraclePolicy:
     def _inserted_truly(self, part: str) -> bool:
         task = self.ctx.task
         return insertion_error(task, self._true, part).within(task.part(part).tolerances)
+
+    def _grasp_off(self, observation: Observation, part: str) -> str:
+        """'' when the robot's belief of ``part`` in its hand matches the truth (within
+        ``GRASP_BELIEF_TOL``, modulo the part's symmetry), else by how much it does not."""
+        believed = observation.parts.get(part)
+        if believed is None:
+            return ""
+        be, geom = self.ctx.backend, self.ctx.task.geometry(part)
+        b = observation.ee_pose.inverse() @ believed
+        t = be.ee_pose().inverse() @ be.body_pose(part)
+        dt = float(np.linalg.norm(b.p - t.p))
+        dr = symmetric_rotation_angle(b.rotation, t.rotation, geom.z_symmetry_order,
+                                      None if geom.flip is None else geom.flip.rotation)
+        if dt > GRASP_BELIEF_TOL[0] or dr > GRASP_BELIEF_TOL[1]:
+            return f"{dt * 1e3:.1f} mm / {math.degrees(dr):.1f} deg"
+        return ""
 
     def decide(self, observation: Observation, options: Sequence[Option],
                history: Sequence[DecisionRecord]) -> Decision:
@@ -178,6 +200,14 @@ class OraclePolicy:
                 if fails_in_row >= self.insert_retries:
                     wants.append(("PLACE", target, f"{fails_in_row} inserts failed: put down, "
                                                    "regrasp"))
+                off = self._grasp_off(observation, target)
+                put_downs = sum(1 for r in history if r.skill == "PLACE" and r.part == target)
+                if off and put_downs < self.put_downs:
+                    # the robot's idea of its grasp is wrong (the part turned or slid in the
+                    # fingers in a failed insertion, or the estimate it grasped from was off):
+                    # an insertion from it cannot work; put the part down and grasp it anew
+                    wants.append(("PLACE", target, f"{target} sits {off} from where the robot "
+                                                   "believes it holds it: put down, regrasp"))
                 wants.append(("INSERT", target, f"holding {target} upright"))
                 # an insertion that cannot even start (no IK, the arm in collision at the
                 # pre-insert pose of this grasp): put the part down and grasp it anew

@@ -46,13 +46,14 @@ def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequen
     s = summarize(records)
     pose_errors: list[dict[str, Any]] = []
     if suite.perception:
-        from arch_bt.suite.pose_errors import suite_error_table
+        from arch_bt.suite.pose_errors import suite_error_table, task_symmetries
         from arch_bt.tasks import load_task
 
         task = load_task(suite.task)
         receptacles = {p: task.part(p).goal.receptacle for p in task.movable_parts
                        if task.part(p).goal is not None}
-        pose_errors = suite_error_table((r.trace for r in records), receptacles)
+        pose_errors = suite_error_table((r.trace for r in records), receptacles,
+                                        task_symmetries(task))
     return {
         "suite": {"name": suite.name, "file": suite.file, "task": str(suite.task),
                   "tree": str(suite.tree), "policy": asdict(suite.policy)
@@ -94,10 +95,10 @@ def _tables(report: dict[str, Any]) -> list[tuple[str, list[list[str]]]]:
     if report.get("pose_errors"):
         out.append(("Estimation error when acting (belief vs truth; mm, deg)", _table(
             ["moment", "role", "source", "n", "median", "p90", "max", "median xy",
-             "median z (believed - true)", "median tilt"],
+             "median z (believed - true)", "rotation (mod symmetry): median", "p90"],
             [[r["at"], r["role"], r["source"], str(r["n"]), f"{r['median_mm']:.1f}",
               f"{r['p90_mm']:.1f}", f"{r['max_mm']:.1f}", f"{r['median_xy_mm']:.1f}",
-              f"{r['median_z_mm']:+.1f}", f"{r['median_tilt_deg']:.1f}"]
+              f"{r['median_z_mm']:+.1f}", f"{r['median_rot_deg']:.1f}", f"{r['p90_rot_deg']:.1f}"]
              for r in report["pose_errors"]])))
     return out
 
