@@ -37,9 +37,15 @@ class DiTPolicy:
 
     def __init__(self, loaded: LoadedArbiter, task: Any, mask: bool = True,
                  params: str = "predicted", seed: int = 0, threads: int = 1,
-                 min_param_samples: int = 5):
+                 min_param_samples: int = 5, unknown_options: str = "error"):
         if params not in ("predicted", "default"):
             raise PolicyError(f"dit: params must be 'predicted' or 'default', got {params!r}")
+        if unknown_options not in ("error", "ignore"):
+            raise PolicyError(f"dit: unknown_options must be 'error' or 'ignore', got "
+                              f"{unknown_options!r}")
+        #: a tree offering primitives the model was never trained on: refuse ("error"), or
+        #: never choose them ("ignore": the tree's extra recovery options stay unused)
+        self.unknown_options = unknown_options
         self.loaded, self.model = loaded, loaded.model
         self.task, self.mask, self.params_mode = task, mask, params
         self.vocab = Vocabulary(tuple(task.order), loaded.vocab.skills)
@@ -59,7 +65,7 @@ class DiTPolicy:
     def from_options(cls, inputs: PolicyInputs, checkpoint: str | None = None,
                      mask: bool = True, params: str = "predicted",
                      allow_other_task: bool = False, threads: int = 1,
-                     min_param_samples: int = 5) -> DiTPolicy:
+                     min_param_samples: int = 5, unknown_options: str = "error") -> DiTPolicy:
         if not checkpoint:
             raise PolicyError("policy dit needs options: {checkpoint: PATH}")
         try:
@@ -73,18 +79,22 @@ class DiTPolicy:
         # parts the checkpoint never saw are fine: the tokens are per part, without names
         # (the Hexagon-trained FMB arbiter runs the other eight pegs)
         return cls(loaded, task, mask=bool(mask), params=params, seed=inputs.seed,
-                   threads=int(threads), min_param_samples=int(min_param_samples))
+                   threads=int(threads), min_param_samples=int(min_param_samples),
+                   unknown_options=str(unknown_options))
 
     # --- the interface ------------------------------------------------------------------------
     def decide(self, observation: Observation, options: Sequence[Option],
                history: Sequence[DecisionRecord]) -> Decision:
         t0 = time.perf_counter()
         unknown = {o.skill for o in options if o.skill not in self.vocab.skills}
-        if unknown:
+        if unknown and self.unknown_options == "error":
             # another option vocabulary: the tree offers primitives the model never scored
             raise PolicyError(f"{self.loaded.path}: trained on the options "
                               f"{', '.join(self.vocab.skills)}; the tree offers "
-                              f"{', '.join(sorted(map(str, unknown)))} too")
+                              f"{', '.join(sorted(map(str, unknown)))} too "
+                              "(unknown_options: ignore never chooses them)")
+        all_options = list(options)
+        options = [o for o in options if o.skill in self.vocab.skills]
         obs = encode_observation(self.vocab, observation, options)
         if history and self._pending is not None:
             last = history[-1]
@@ -101,7 +111,7 @@ class DiTPolicy:
             z, o = self.model.logits(b["part"], b["glob"], b["hist"], b["hist_pad"],
                                      b["offered"], b["feasible"], self.mask)
         probs = torch.softmax(z.flatten(1), 1).reshape(z.shape)[0].numpy()  # (S, N + 1)
-        scores = {}
+        scores = {o.key: 0.0 for o in all_options}
         n = self.vocab.n_parts
         best, best_p = None, -1.0
         for opt in options:

@@ -6,7 +6,8 @@ name: arch_fmb
 description: "FMB, one peg per trial, learned DiT arbiter (Hexagon-trained), perception on"
 task: ../tasks/fmb.yaml
 tree: ../tasks/trees/fmb.yaml
-policy: {name: dit, options: {checkpoint: ../checkpoints/arbiter/fmb.pt}}
+# the tree also offers PLACE (a recovery added after this arbiter was trained): never chosen
+policy: {name: dit, options: {checkpoint: ../checkpoints/arbiter/fmb.pt, unknown_options: ignore}}
 trials: 20
 seed: 3000
 horizon: 25000

@@ -172,6 +172,27 @@ def test_a_corrupt_checkpoint_is_refused_with_its_name(tmp_path):
         load_checkpoint(p)
 
 
+def test_options_the_model_was_not_trained_on_are_refused_or_never_chosen(trained):
+    """A tree that offers a primitive the checkpoint never scored (the FMB tree's PLACE
+    recovery, added after its arbiter was trained): refused by default, or with
+    ``unknown_options: ignore`` scored 0 and never chosen."""
+    task = load_task(BEAM)
+    extra = [Option(f"REORIENT({p})", "REORIENT", 0, "REORIENT", MappingProxyType({"part": p}),
+                    MappingProxyType({}), True) for p in task.order]
+    opts = _options(task) + extra
+    with pytest.raises(PolicyError, match="the tree offers REORIENT too"):
+        DiTPolicy.from_options(PolicyInputs(task), checkpoint=str(trained[0])).decide(
+            _observation(task), opts, ())
+    pol = DiTPolicy.from_options(PolicyInputs(task), checkpoint=str(trained[0]),
+                                 unknown_options="ignore")
+    d = pol.decide(_observation(task), opts, ())
+    assert d.choice in {o.key for o in _options(task) if o.feasible}
+    assert set(d.scores) == {o.key for o in opts} and all(d.scores[o.key] == 0.0 for o in extra)
+    with pytest.raises(PolicyError, match="unknown_options must be"):
+        DiTPolicy.from_options(PolicyInputs(task), checkpoint=str(trained[0]),
+                               unknown_options="maybe")
+
+
 def test_a_checkpoint_of_another_task_is_refused_unless_allowed(trained):
     stool = load_task(REPO / "tasks" / "stool.yaml")
     with pytest.raises(PolicyError, match="trained on task 'beam', not 'stool'"):

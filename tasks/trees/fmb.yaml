@@ -1,7 +1,9 @@
 # FMB: the nine pegs one after the other (for_each, task order), each by its own arbiter that
 # chooses the primitive: GRASP, then INSERT if the peg came up upright, or REORIENT in the
 # fixture first if it was lying on its side. The arbiter decides again after every success
-# until the peg is booked as inserted, and after a failure (recovery: regrasp, reorient again).
+# until the peg is booked as inserted, and after a failure (recovery: regrasp, reorient again,
+# or PLACE: put the held peg down, standing when the hand can, to grasp it anew, e.g. after
+# failed insertions turned it in the fingers).
 schema: arch-bt/tree/1
 name: fmb
 description: "FMB: nine pegs into the board; per-peg arbiter over GRASP / REORIENT / INSERT"
@@ -24,4 +26,5 @@ root:
                 - primitive: {skill: GRASP, params: {part: "{part}"}}
                 - primitive: {skill: REORIENT, params: {part: "{part}"}}
                 - primitive: {skill: INSERT, params: {part: "{part}"}}
+                - primitive: {skill: PLACE, params: {part: "{part}"}}
       - subtree: {file: common/home.yaml}
