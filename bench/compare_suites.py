@@ -5,7 +5,8 @@ intervals, and for every pair the exact McNemar test on the seeds both ran.
         --names "DiT (learned)" "oracle (privileged)" --out results/arch_beam_vs_oracle.json
 
 Each argument is a suite output folder (``results.json`` or, for a run in progress, its
-``trials/*.json``)."""
+``trials/*.json``). ``--by-part`` adds the same comparison per spawned part (the FMB pegs of a
+``per_part`` suite)."""
 
 from __future__ import annotations
 
@@ -45,11 +46,42 @@ def summary(by_seed: dict, seeds: list[int]) -> dict:
             "inserted": round(s.inserted, 3) if s and s.inserted is not None else None}
 
 
+def _parts(trial: dict) -> str:
+    return "+".join((trial.get("extra") or {}).get("parts") or ["all"])
+
+
+def by_part(names: list[str], runs: list[dict], common: list[int]) -> dict:
+    """The paired comparison restricted to the seeds whose trial spawned each part."""
+    first = runs[0]["by_seed"]
+    groups: dict[str, list[int]] = {}
+    for s in common:
+        groups.setdefault(_parts(first[s]), []).append(s)
+    out = {}
+    for part, seeds in groups.items():
+        entry = {"paired_seeds": len(seeds), "runs": {}, "pairs": []}
+        for name, r in zip(names, runs):
+            entry["runs"][name] = summary(r["by_seed"], seeds)
+        for i in range(len(runs)):
+            for j in range(i + 1, len(runs)):
+                a, b = runs[i]["by_seed"], runs[j]["by_seed"]
+                only_a = sum(1 for s in seeds if a[s]["success"] and not b[s]["success"])
+                only_b = sum(1 for s in seeds if b[s]["success"] and not a[s]["success"])
+                entry["pairs"].append({
+                    "a": names[i], "b": names[j], "a_only": only_a, "b_only": only_b,
+                    "mcnemar_p": round(mcnemar_p(only_a, only_b), 4),
+                    "sr_difference_points": round(100 * (entry["runs"][names[i]]["sr"]
+                                                         - entry["runs"][names[j]]["sr"]), 1)})
+        out[part] = entry
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", type=Path, nargs="+")
     ap.add_argument("--names", nargs="+", default=None)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--by-part", action="store_true",
+                    help="also compare per spawned part (per_part suites: the FMB pegs)")
     args = ap.parse_args(argv)
     names = args.names or [r.name for r in args.runs]
     runs = [load(r) for r in args.runs]
@@ -70,6 +102,14 @@ def main(argv=None) -> int:
                                  "sr_difference_points": round(100 * (
                                      out["runs"][names[i]]["paired"]["sr"]
                                      - out["runs"][names[j]]["paired"]["sr"]), 1)})
+    if args.by_part:
+        out["by_part"] = by_part(names, runs, common)
+        for part, v in out["by_part"].items():
+            cells = ", ".join(f"{n} {100 * r['sr']:.0f} % [{100 * r['sr_wilson95'][0]:.0f}, "
+                              f"{100 * r['sr_wilson95'][1]:.0f}]" for n, r in v["runs"].items())
+            gaps = "; ".join(f"{pr['a']} - {pr['b']} {pr['sr_difference_points']:+.0f} points "
+                             f"(p = {pr['mcnemar_p']})" for pr in v["pairs"])
+            print(f"{part:>14} ({v['paired_seeds']} seeds): {cells}; {gaps}")
     for name, v in out["runs"].items():
         p = v["paired"]
         print(f"{name:>28}: SR {100 * p['sr']:.0f} % [{100 * p['sr_wilson95'][0]:.0f}, "
