@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from arch_bt.errors import ArchError, ConfigError
+from arch_bt.errors import ArchError, ConfigError, InputError
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -265,9 +265,17 @@ def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1, help="parallel trial processes")
     p.add_argument("--ray", metavar="ADDRESS", default=None,
                    help="run on a Ray cluster ('auto', an address, or 'local' to start one)")
+    p.add_argument("--ray-tmp", type=Path, default=None,
+                   help="session folder of a Ray cluster started with --ray local "
+                        "(default OUT/ray)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<suite>)")
-    p.add_argument("--resume", action="store_true", help="skip trials already finished in --out")
+    p.add_argument("--resume", action="store_true",
+                   help="skip trials already finished in --out by the same suite, files and "
+                        "code (others are re-run)")
     p.add_argument("--trials", type=int, default=None, help="override the suite's trial count")
+    p.add_argument("--check", action="store_true",
+                   help="only load and validate the suite, its task, tree, policy options and "
+                        "checkpoints (exit 0, or 2 with every problem); run nothing")
 
 
 def _run_suite(args: argparse.Namespace) -> int:
@@ -283,6 +291,10 @@ def _run_suite(args: argparse.Namespace) -> int:
     logging.getLogger("arch_bt.suite").setLevel(logging.INFO)  # not every library's chatter
     suite = load_suite(args.suite)
     check_suite(suite)
+    if args.check:
+        print(f"{args.suite}: suite {suite.name!r} is valid ({suite.total_trials} trials, task "
+              f"{suite.task.name}, tree {suite.tree.name}, policy {suite.policy.name})")
+        return EXIT_OK
     if args.trials is not None:
         if args.trials < 1:
             print("--trials must be at least 1", file=sys.stderr)
@@ -297,8 +309,8 @@ def _run_suite(args: argparse.Namespace) -> int:
     # a terminated run stops its worker processes too (finished trials stay: --resume)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     records = run_suite(suite, out, run_trial, workers=args.workers, resume=args.resume,
-                        ray_address=args.ray)
-    report = build_report(suite, records, suite_parts(suite), machine_info())
+                        ray_address=args.ray, ray_temp_dir=args.ray_tmp)
+    report = build_report(suite, records, suite_parts(suite), machine_info(), out=out)
     paths = write_report(out, report)
     s = report["summary"]
     print(f"suite {suite.name}: {s['trials']} trials, SR {100 * s['sr']:.1f} %, SPL "
@@ -315,6 +327,9 @@ def _demo_record_args(p: argparse.ArgumentParser) -> None:
                         "default: the suite's policy")
     p.add_argument("--out", type=Path, required=True, help="demonstration file (.hdf5)")
     p.add_argument("--trials", type=int, default=None, help="override the suite's trial count")
+    p.add_argument("--check", action="store_true",
+                   help="only load and validate the suite, its task, tree, policy options and "
+                        "checkpoints (exit 0, or 2 with every problem); run nothing")
     p.add_argument("--workers", type=int, default=1, help="parallel trial processes")
     p.add_argument("--append", action="store_true", help="add the episodes to an existing file")
     p.add_argument("--resume", action="store_true",
@@ -460,9 +475,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as e:
         print(str(e), file=sys.stderr)
         return EXIT_CONFIG
+    except InputError as e:  # a file it was given cannot be used
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_CONFIG
     except ArchError as e:  # an expected error: its message, no traceback
         print(f"error: {e}", file=sys.stderr)
         return EXIT_ERROR
+    except OSError as e:  # a path the user gave that cannot be read or written
+        where = e.filename if e.filename is not None else ""
+        print(f"error: {where}{': ' if where else ''}{e.strerror or e}", file=sys.stderr)
+        return EXIT_CONFIG
 
 
 if __name__ == "__main__":

@@ -31,6 +31,11 @@ class ConfigIssue:
         return f"{where}{key}: {self.message}"
 
 
+class InputError(ArchError):
+    """A file the user named cannot be used (missing, a directory, empty, truncated, not of its
+    kind). The command line answers it like a configuration error: exit 2, one clear line."""
+
+
 class ConfigError(ArchError):
     """A configuration file (task, workcell, tree, suite) is invalid. Lists every issue."""
 

@@ -169,6 +169,7 @@ def load_workcell(path: str | Path, issues: Issues | None = None) -> WorkcellCon
     returned; without it, a ConfigError listing every problem is raised."""
     own = issues is None
     issues = issues if issues is not None else Issues()
+    before = len(issues.items)  # a shared collector may already hold the task file's problems
     doc = load_yaml(path)
     root = Section.root(doc, issues)
     root.check_keys(
@@ -288,6 +289,6 @@ def load_workcell(path: str | Path, issues: Issues | None = None) -> WorkcellCon
     parts = (robot, gripper, ft, table, region, receptacle, fixture, camera, physics)
     if own:
         issues.raise_if_any()
-    if issues or any(p is None for p in parts):
+    if len(issues.items) > before or any(p is None for p in parts):
         return None
     return WorkcellConfig(name, doc.file, *parts)  # type: ignore[arg-type]

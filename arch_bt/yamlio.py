@@ -111,10 +111,15 @@ class Issues:
         self.items: list[ConfigIssue] = []
 
     def add(self, doc: YamlDoc, path: PathT, message: str) -> None:
-        self.items.append(ConfigIssue(doc.file, format_path(path), doc.line(path), message))
+        self._append(ConfigIssue(doc.file, format_path(path), doc.line(path), message))
 
     def extend(self, issues: Iterable[ConfigIssue]) -> None:
-        self.items.extend(issues)
+        for i in issues:
+            self._append(i)
+
+    def _append(self, issue: ConfigIssue) -> None:
+        if issue not in self.items:  # the same problem found by two checks is said once
+            self.items.append(issue)
 
     def __bool__(self) -> bool:
         return bool(self.items)
@@ -195,11 +200,12 @@ class Section:
             return self.value[key]
         if default is _MISSING:
             self.error(None, f"missing required key {key!r}")
+            return None  # never the internal sentinel: the error is recorded
         return default
 
     def string(self, key: str, default: Any = _MISSING, choices: Sequence[str] | None = None):
         v = self._get(key, default)
-        if v is default and key not in self.value:
+        if key not in self.value:
             return v
         if not isinstance(v, str):
             self.error(key, f"expected a string, got {_typename(v)}")
@@ -218,7 +224,7 @@ class Section:
         integer: bool = False,
     ):
         v = self._get(key, default)
-        if v is default and key not in self.value:
+        if key not in self.value:
             return v
         return self._check_number(key, v, lo, hi, integer, default)
 
@@ -238,7 +244,7 @@ class Section:
 
     def boolean(self, key: str, default: Any = _MISSING):
         v = self._get(key, default)
-        if v is default and key not in self.value:
+        if key not in self.value:
             return v
         if not isinstance(v, bool):
             self.error(key, f"expected true or false, got {v!r}")
@@ -248,7 +254,7 @@ class Section:
     def vector(self, key: str, n: int, default: Any = _MISSING, lo=None, hi=None):
         """A list of exactly ``n`` numbers, returned as a tuple of floats (None on error)."""
         v = self._get(key, default)
-        if v is default and key not in self.value:
+        if key not in self.value:
             return v
         if not isinstance(v, list) or len(v) != n:
             self.error(key, f"expected a list of {n} numbers, got {v!r}")
@@ -263,7 +269,7 @@ class Section:
 
     def string_list(self, key: str, default: Any = _MISSING) -> Any:
         v = self._get(key, default)
-        if v is default and key not in self.value:
+        if key not in self.value:
             return v
         if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
             self.error(key, f"expected a list of strings, got {v!r}")

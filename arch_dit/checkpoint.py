@@ -12,13 +12,13 @@ from typing import Any
 import torch
 
 from arch_bt.demo.schema import Vocabulary
-from arch_bt.errors import ArchError
+from arch_bt.errors import InputError
 from arch_dit.model import ArbiterDiT, DiTConfig
 
 CHECKPOINT_FORMAT = "arch-bt/dit/1"
 
 
-class CheckpointError(ArchError):
+class CheckpointError(InputError):
     """A DiT checkpoint that cannot be used."""
 
 

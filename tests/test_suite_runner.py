@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from arch_bt.suite.metrics import Attempt, TrialRecord
-from arch_bt.suite.runner import record_from_json, record_to_json, run_suite, trial_path
+from arch_bt.suite.runner import (record_from_json, record_to_json, resolve_trace, run_suite,
+                                   trial_path)
 from arch_bt.suite.spec import PolicySpec, Randomization, SuiteSpec
 
 REPO = Path(__file__).resolve().parents[1]
@@ -121,4 +122,7 @@ def test_real_trials_are_reproducible_whatever_the_number_of_workers(tmp_path):
         d1, d2 = (_without_wall_clock(record_to_json(r)) for r in (a, b))
         d1.pop("trace"), d2.pop("trace")
         assert d1 == d2
-        assert _trace_events(a.trace) == _trace_events(b.trace)
+        # records name their traces relative to their run folder
+        assert a.trace == b.trace == f"traces/trial_{a.trial:04d}.jsonl"
+        assert _trace_events(resolve_trace(a, tmp_path / "one")) == \
+            _trace_events(resolve_trace(b, tmp_path / "two"))

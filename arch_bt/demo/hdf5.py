@@ -33,12 +33,12 @@ import numpy as np
 
 from arch_bt.demo.recorder import EpisodeDemo, stack_steps
 from arch_bt.demo.schema import FAILURE_CODES, OBS_KEYS, PARAM_SPACES, TRIGGERS, Vocabulary
-from arch_bt.errors import ArchError
+from arch_bt.errors import InputError
 
 DEMO_SCHEMA = "arch-bt/demo/1"
 
 
-class DemoFileError(ArchError):
+class DemoFileError(InputError):
     """A demonstration file that cannot be used (missing, not HDF5, wrong schema, mismatch)."""
 
 
@@ -232,6 +232,8 @@ def _decode(v: Any) -> Any:
 def read_demos(path: str | Path, lowdim: bool = True) -> DemoSet:
     """Read a demonstration file back; a file that is not one is refused with its name."""
     path = Path(path)
+    if path.is_dir():
+        raise DemoFileError(f"{path}: is a directory; expected a demonstration file (HDF5)")
     if not path.is_file():
         raise DemoFileError(f"{path}: demonstration file not found")
     h5py = _h5py()

@@ -22,7 +22,7 @@ from __future__ import annotations
 import logging
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import IO, Any
 
@@ -402,21 +402,56 @@ class PolicyFactory:
     doc: str
     make: Callable[..., Any]  # (PolicyInputs | PrivilegedAccess, **options) -> policy
     privileged: bool = False  # True: reads the simulator's truth (an upper bound, not a method)
+    #: () -> the callable whose keyword parameters are the policy's options (after the
+    #: positional inputs it is built from), for checking a suite's options before any trial
+    options_of: Callable[[], Callable[..., Any]] | None = None
+    positional: int = 1  # leading parameters that are not options (self/cls not counted)
 
 
 POLICIES: dict[str, PolicyFactory] = {
     "oracle": PolicyFactory("PRIVILEGED scripted expert: reads the simulator's true poses and "
                             "contacts (the paper's Human Oracle upper bound)",
-                            lambda access, **kw: OraclePolicy(access, **kw), privileged=True),
+                            lambda access, **kw: OraclePolicy(access, **kw), privileged=True,
+                            options_of=lambda: OraclePolicy.__init__),
     "scripted": PolicyFactory("fixed order from the task file",
-                              lambda inputs, **kw: ScriptedPolicy(inputs.task, **kw)),
+                              lambda inputs, **kw: ScriptedPolicy(inputs.task, **kw),
+                              options_of=lambda: ScriptedPolicy.__init__),
     "random": PolicyFactory("seeded uniform choice among feasible options",
-                            lambda inputs, **kw: RandomPolicy(inputs.seed, **kw)),
+                            lambda inputs, **kw: RandomPolicy(inputs.seed, **kw),
+                            options_of=lambda: RandomPolicy.__init__),
     "keyboard": PolicyFactory("a person chooses at the terminal",
-                              lambda inputs, **kw: KeyboardPolicy(**kw)),
+                              lambda inputs, **kw: KeyboardPolicy(**kw),
+                              options_of=lambda: KeyboardPolicy.__init__, positional=0),
     "dit": PolicyFactory("the learned DiT arbiter (arch_dit; options: checkpoint, ...)",
-                         lambda inputs, **kw: _make_dit(inputs, **kw)),
+                         lambda inputs, **kw: _make_dit(inputs, **kw),
+                         options_of=lambda: _dit_options()),
 }
+
+
+def _dit_options() -> Callable[..., Any]:
+    from arch_dit.policy import DiTPolicy
+
+    return DiTPolicy.from_options
+
+
+def policy_option_problems(name: str, options: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """(option, what is wrong) for every option the policy does not take; [] when all are
+    known. Checked from the signature of what builds the policy, before any trial runs."""
+    import inspect
+
+    factory = POLICIES.get(name)
+    if factory is None or factory.options_of is None:
+        return []
+    params = list(inspect.signature(factory.options_of()).parameters.values())
+    if params and params[0].name in ("self", "cls"):
+        params = params[1:]
+    params = params[factory.positional:]
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return []
+    known = [p.name for p in params if p.kind in (inspect.Parameter.KEYWORD_ONLY,
+                                                  inspect.Parameter.POSITIONAL_OR_KEYWORD)]
+    return [(k, f"unknown option {k!r} of policy {name!r}; expected one of: "
+                f"{', '.join(known) or '(none)'}") for k in options if k not in known]
 
 
 def _make_dit(inputs: PolicyInputs, **options: Any) -> Any:

@@ -147,8 +147,9 @@ def format_summary(s: dict[str, Any]) -> str:
     status = s["status"].upper() if s["status"] else "INCOMPLETE"
     return (f"{s['task']} / {s['tree']} / {s['policy']} seed {s['seed']}: {status}"
             f"{' - ' + s['reason'] if s['reason'] else ''}\n"
-            f"  {s['ticks']} ticks ({s['sim_time']} s sim); {s['decisions']} decisions, "
-            f"{s['recoveries']} after a failure\n"
+            + (f"  {s['ticks']} ticks ({s['sim_time']} s sim); " if s["ticks"] is not None
+               else "  no result record (the episode did not finish writing its trace); ")
+            + f"{s['decisions']} decisions, {s['recoveries']} after a failure\n"
             f"  primitives ok/run: {prims or 'none'}\n  failure reasons: {reasons}\n"
             f"  done: {', '.join(s['done'] or []) or '-'}")
 

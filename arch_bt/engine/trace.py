@@ -28,13 +28,13 @@ from typing import IO, Any
 
 import numpy as np
 
-from arch_bt.errors import ArchError
+from arch_bt.errors import InputError
 from arch_bt.geometry import Pose
 
 TRACE_SCHEMA = "arch-bt/trace/1"
 
 
-class TraceError(ArchError):
+class TraceError(InputError):
     """A trace file cannot be read at all (missing, no header, wrong schema)."""
 
 
@@ -121,10 +121,15 @@ class Trace:
 
 def read_trace(path: str | Path) -> Trace:
     path = Path(path)
+    if path.is_dir():
+        raise TraceError(f"{path}: is a directory; expected a trace file (JSONL; a suite's are "
+                         "under its traces/)")
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except FileNotFoundError:
         raise TraceError(f"{path}: trace file not found") from None
+    except OSError as e:
+        raise TraceError(f"{path}: cannot read the trace ({e.strerror or e})") from None
     lines = text.split("\n")
     records, bad = [], []
     truncated = bool(lines) and lines[-1] != ""  # no newline at the end: cut mid-line

@@ -123,7 +123,7 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
         else:
             base_world = GroundTruthWorld(be)
         world = NoisyWorld(base_world, rnd.pose_noise, np.random.default_rng(seed + 7919), task,
-                           suite.faults)
+                           suite.faults, clock=lambda: be.sim_time)
         backend = FaultyBackend(be, suite.faults, np.random.default_rng(seed + 104729), world,
                                 task)
         skills = default_skills(suite.insert)
@@ -221,10 +221,31 @@ def check_suite(suite: SuiteSpec) -> None:
     from arch_bt.suite.spec import load_suite
     from arch_bt.tasks import load_task
 
+    from arch_bt.engine.policies import PolicyError, make_policy, policy_option_problems
+
     task = load_task(suite.task)
     load_suite(suite.file, set(task.movable_parts))  # re-check part names with the real task
     if suite.policy.name not in POLICIES:
         raise ConfigError([ConfigIssue(suite.file, "policy", None,
                                        f"unknown policy {suite.policy.name!r}; expected one of: "
                                        f"{', '.join(sorted(POLICIES))}")])
+    bad = policy_option_problems(suite.policy.name, suite.policy.options)
+    if bad:
+        raise ConfigError([ConfigIssue(suite.file, f"policy.options.{k}", None, why)
+                           for k, why in bad])
     Engine(default_skills(suite.insert)).load(suite.tree, task=task)
+    if not POLICIES[suite.policy.name].privileged and suite.policy.name != "keyboard":
+        # built once here (a learned policy loads its checkpoint): a bad option value or file
+        # is refused now, not inside every trial
+        try:
+            make_policy(suite.policy.name, _TaskOnly(task), seed=suite.seed,
+                        **suite.policy.options)
+        except PolicyError as e:
+            raise ConfigError([ConfigIssue(suite.file, "policy", None, str(e))]) from None
+
+
+class _TaskOnly:
+    """What a non-privileged policy is built from, for checking a suite before its trials."""
+
+    def __init__(self, task: Any):
+        self.task = task

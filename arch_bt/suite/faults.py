@@ -5,11 +5,12 @@ what the robot believes; nothing teleports a part.
   a fraction of a newton for a moment: the part slips out of the hand under gravity.
 * ``push`` — at a sim time, or after a primitive succeeds on a part, a horizontal force pushes a
   part (a person bumping the workcell).
-* ``knock_out_of_fixture`` — when a part has been released in the re-orientation fixture, with
-  probability p, a push knocks it out again.
-* ``insert_fail`` — the first N INSERT attempts on a part see its receptacle's pose estimate
-  shifted by four times the clearance (a bad pose estimate): the attempt fails physically, the
-  robot must recover.
+* ``knock_out_of_fixture`` — each time a part has been released in the re-orientation fixture,
+  with probability p, a push knocks it out again.
+* ``insert_fail`` — each of the first N INSERT attempts on a part, with probability p, sees its
+  receptacle's pose estimate shifted by four times the clearance (a bad pose estimate): the
+  attempt fails physically, the robot must recover. Entries for the same part cover attempts
+  one after the other.
 
 :class:`FaultyBackend` wraps the real backend (by delegation) to schedule these each control step;
 :class:`NoisyWorld` adds seeded, per-part pose-estimation error to a world model and re-draws it
@@ -123,7 +124,10 @@ class FaultyBackend:
             return
         held = self._world.state.held
         for name in self._task.movable_parts:
-            if name in self._knocked or name == held or f.part not in (None, name):
+            if name == held:
+                self._knocked.discard(name)  # picked up: its next placement is a new chance
+                continue
+            if name in self._knocked or f.part not in (None, name):
                 continue
             pose = self._inner.body_pose(name)
             slot = self._fixture_slot()
@@ -156,16 +160,21 @@ class NoisyWorld:
     estimate for the first attempts on a part."""
 
     def __init__(self, inner: Any, noise: PoseNoise, rng: np.random.Generator,
-                 task: Any, faults: tuple[Fault, ...] = ()):
+                 task: Any, faults: tuple[Fault, ...] = (), clock: Any = None):
         self._inner = inner
         self._noise = noise
         self._rng = rng
         self._task = task
+        self._clock = clock  # () -> sim time (s), for the fault log
         self._offsets: dict[str, Pose] = {}
-        # per-part remaining forced failures; a fault without a part applies to every part
-        self._fail_spec = {f.part: f.attempts for f in faults if f.kind == "insert_fail"}
-        self._fail_left: dict[str, int] = {}
+        # insert_fail entries by part (None: every part); entries for the same part add up
+        self._fail_specs: dict[str | None, list[Fault]] = {}
+        for f in faults:
+            if f.kind == "insert_fail":
+                self._fail_specs.setdefault(f.part, []).append(f)
+        self._attempts: dict[str, int] = {}  # INSERT attempts started, per part
         self._inserting: str | None = None
+        self._failing = False  # the attempt under way sees the shifted receptacle
         self.log = FaultLog()
 
     @property
@@ -195,17 +204,24 @@ class NoisyWorld:
         true, off = self._inner.part_pose(name), self._offset(name)
         noisy = Pose(tuple((true.p + off.p).tolist()),
                      tuple(quat_multiply(true.q, off.q).tolist()))
-        if self._inserting is not None and self._left(self._inserting) > 0:
+        if self._inserting is not None and self._failing:
             spec = self._task.part(self._inserting)
             if spec.goal is not None and name == spec.goal.receptacle:
                 shift = 4.0 * joint_clearance(self._task, self._inserting)
                 noisy = Pose(tuple((noisy.p + [shift, 0.0, 0.0]).tolist()), noisy.orientation)
         return noisy
 
-    def _left(self, part: str) -> int:
-        if part not in self._fail_left:
-            self._fail_left[part] = self._fail_spec.get(part, self._fail_spec.get(None, 0))
-        return self._fail_left[part]
+    def _fail_probability(self, part: str, attempt: int) -> float:
+        """Chance that INSERT attempt ``attempt`` (0-based) on ``part`` is forced to fail: the
+        entries for the part (else those for every part) cover their ``attempts`` one after
+        the other, each with its own probability."""
+        specs = self._fail_specs.get(part) or self._fail_specs.get(None) or []
+        k = attempt
+        for f in specs:
+            if k < f.attempts:
+                return f.probability
+            k -= f.attempts
+        return 0.0
 
     def refresh(self, names: list[str] | None = None) -> None:
         for n in names if names is not None else list(self._offsets):
@@ -252,9 +268,14 @@ class NoisyWorld:
             return
         if kind == "primitive_start":
             self._inserting = part
-            if self._left(part) > 0:
-                self.log.add("insert_fail", 0.0, part=part, left=self._left(part))
+            k = self._attempts.get(part, 0)
+            self._attempts[part] = k + 1
+            p = self._fail_probability(part, k)
+            # (no draw for a certain fault: the noise stream stays what it was without one)
+            self._failing = p >= 1.0 or (p > 0.0 and bool(self._rng.random() < p))
+            if self._failing:
+                t = float(self._clock()) if self._clock is not None else 0.0
+                self.log.add("insert_fail", t, part=part, attempt=k + 1)
         elif kind == "primitive_end":
-            if self._left(part) > 0:
-                self._fail_left[part] -= 1
             self._inserting = None
+            self._failing = False

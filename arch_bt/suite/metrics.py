@@ -38,8 +38,9 @@ class TrialRecord:
     wall_s: float = 0.0
     sim_s: float = 0.0
     error: str | None = None  # a crash: the traceback; such a trial counts as a failure
-    trace: str | None = None  # path of its trace file
+    trace: str | None = None  # its trace file, relative to the suite's output folder
     extra: dict = field(default_factory=dict)
+    fingerprint: str | None = None  # of the suite, files and code that made it (resume checks)
 
     @property
     def path_length(self) -> int:

@@ -17,7 +17,7 @@ from typing import Any
 
 from arch_bt.suite.metrics import (TrialRecord, failure_counts, grasp_rate, insert_rate,
                                    success_rate, summarize)
-from arch_bt.suite.runner import record_to_json
+from arch_bt.suite.runner import record_to_json, resolve_trace
 from arch_bt.suite.spec import SuiteSpec
 from arch_bt.engine.policies import is_privileged, policy_label
 
@@ -42,7 +42,9 @@ def object_rows(suite: SuiteSpec, records: Sequence[TrialRecord],
 
 
 def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequence[str],
-                 machine: dict[str, Any] | None = None) -> dict[str, Any]:
+                 machine: dict[str, Any] | None = None, out: str | Path | None = None
+                 ) -> dict[str, Any]:
+    """``out``: the suite's output folder (records name their traces relative to it)."""
     s = summarize(records)
     pose_errors: list[dict[str, Any]] = []
     if suite.perception:
@@ -52,8 +54,8 @@ def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequen
         task = load_task(suite.task)
         receptacles = {p: task.part(p).goal.receptacle for p in task.movable_parts
                        if task.part(p).goal is not None}
-        pose_errors = suite_error_table((r.trace for r in records), receptacles,
-                                        task_symmetries(task))
+        pose_errors = suite_error_table((resolve_trace(r, Path(out) if out else None)
+                                         for r in records), receptacles, task_symmetries(task))
     return {
         "suite": {"name": suite.name, "file": suite.file, "task": str(suite.task),
                   "tree": str(suite.tree), "policy": asdict(suite.policy)

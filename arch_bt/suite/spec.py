@@ -30,6 +30,8 @@ faults:
 
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -113,9 +115,18 @@ def _resolve(base: Path, sec: Section, key: str) -> Path | None:
     rel = sec.string(key)
     if rel is None:
         return None
-    path = (base / rel).resolve()
-    if not path.is_file():
-        sec.error(key, f"file not found: {rel!r} (resolved: {path})")
+    short = rel if len(rel) <= 80 else rel[:77] + "..."
+    try:
+        path = (base / rel).resolve()
+        is_dir, is_file = path.is_dir(), path.is_file()
+    except (OSError, RuntimeError, ValueError) as e:  # too long, a symlink loop, a NUL
+        sec.error(key, f"cannot use {short!r} as a path: {getattr(e, 'strerror', None) or e}")
+        return None
+    if is_dir:
+        sec.error(key, f"{short!r} is a directory (resolved: {path}); expected a {key} file")
+        return None
+    if not is_file:
+        sec.error(key, f"file not found: {short!r} (resolved: {path})")
         return None
     return path
 
@@ -163,6 +174,11 @@ def _fault(sec: Section, task_parts: set[str] | None) -> Fault | None:
     return Fault(**vals)
 
 
+#: a suite name: it becomes the default output folder runs/<name>
+SUITE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,79}")
+MAX_DESCRIPTION = 2000  # characters
+
+
 def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpec:
     """Load a suite file. ``task_parts`` (the task's movable parts), when given, lets part
     names be checked; :func:`arch_bt.suite.episode.check_suite` does it with the real task."""
@@ -177,6 +193,14 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     if schema is not None and schema != SCHEMA:
         root.error("schema", f"unsupported schema {schema!r}; expected {SCHEMA!r}")
     name = root.string("name", default="")
+    if name and not SUITE_NAME.fullmatch(name):
+        # the name is the default output folder runs/<name>: no paths, no dot-files, short
+        root.error("name", f"invalid suite name {name[:60]!r}{'...' if len(name) > 60 else ''}: "
+                           "expected 1-80 letters, digits, '_', '-' or '.', not starting with '.'")
+    description = root.string("description", default="")
+    if isinstance(description, str) and len(description) > MAX_DESCRIPTION:
+        root.error("description", f"description is {len(description)} characters; at most "
+                                  f"{MAX_DESCRIPTION}")
     task, tree = _resolve(base, root, "task"), _resolve(base, root, "tree")
 
     policy = None
@@ -257,6 +281,6 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     return SuiteSpec(name=name, file=doc.file, task=task, tree=tree, policy=policy,
                      trials=trials, seed=seed, horizon=horizon, parts=parts,
                      perception=perception, randomization=rnd, faults=tuple(faults),
-                     description=root.string("description", default=""), per_part=per_part,
+                     description=description or "", per_part=per_part,
                      insert=insert or "learned",
                      record=bool(root.boolean("record", default=False)))

@@ -322,6 +322,10 @@ class _Loader:
         d.site = sec.string("site", default=None)
         d.yaw_deg = sec.number("yaw_deg", default=0.0, lo=-360.0, hi=360.0)
         d.depth = sec.number("depth", default=None, lo=0.0, hi=1.0)
+        if d.depth is not None and d.depth <= 0.0:
+            sec.error("depth", f"depth {d.depth} must be > 0: how far the part goes into its "
+                               "receptacle (m)")
+            d.depth = None
 
     # --- shortest paths --------------------------------------------------------------------
     def _shortest_paths(self, sec: Section | None) -> dict[str, tuple[str, ...]] | None:
@@ -343,6 +347,10 @@ class _Loader:
                     sec.error((o, i), f"unknown primitive {p!r}; expected one of: "
                                       f"{', '.join(PRIMITIVES)}")
                     ok = False
+            if prims and (prims.count("INSERT") != 1 or prims[-1] != "INSERT"):
+                sec.error(o, f"shortest path {list(prims)} cannot assemble a part: it must end "
+                             "with its one INSERT")
+                ok = False
             out[o] = tuple(prims)
         used: dict[str, list[str]] = {}
         for d in self.drafts.values():

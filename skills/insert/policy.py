@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from arch_bt.errors import ArchError
+from arch_bt.errors import InputError
 from skills.insert.observation import OBS_DIM
 
 log = logging.getLogger(__name__)
@@ -27,7 +27,7 @@ CLIP_OBS = 10.0
 EPS = 1e-8
 
 
-class PolicyLoadError(ArchError):
+class PolicyLoadError(InputError):
     """A policy checkpoint is missing, unreadable or not an INSERT policy."""
 
 
@@ -69,8 +69,16 @@ class InsertPolicy:
             with zipfile.ZipFile(path) as z:
                 names = z.namelist()
                 if NORMALIZER_MEMBER not in names:
+                    if "data" not in names or "policy.pth" not in names:
+                        # a cut file: zipfile finds the directory of the torch archive embedded
+                        # in it, not the checkpoint's own
+                        raise PolicyLoadError(
+                            f"{path}: truncated or corrupt INSERT policy checkpoint (its zip "
+                            f"directory lacks the members data, policy.pth, {NORMALIZER_MEMBER}; "
+                            f"{path.stat().st_size} bytes)")
                     raise PolicyLoadError(f"{path}: not an INSERT policy checkpoint "
-                                          f"(no {NORMALIZER_MEMBER}; members: {', '.join(names)})")
+                                          f"(no {NORMALIZER_MEMBER}; an SB3 model without the "
+                                          "observation normalizer it was trained with)")
                 norm = json.loads(z.read(NORMALIZER_MEMBER))
         except zipfile.BadZipFile as e:
             raise PolicyLoadError(f"{path}: corrupt INSERT policy checkpoint (not a zip: {e})") from None
