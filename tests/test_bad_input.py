@@ -6,6 +6,7 @@ line)."""
 from __future__ import annotations
 
 import copy
+import os
 import zlib
 import json
 import textwrap
@@ -402,7 +403,7 @@ def test_every_mutant_of_a_shipped_file_is_accepted_or_refused_with_its_location
         else "task"
     doc = yaml.safe_load(src.read_text())
     rng = np.random.default_rng(zlib.crc32(src.name.encode()))
-    for k, m in enumerate(_mutants(doc, rng, 10)):
+    for k, m in enumerate(_mutants(doc, rng, int(os.environ.get("ARCH_MUTANTS", "10")))):
         p = src.parent / f".mutant_{k}_{src.name}"  # beside the original: relative paths hold
         try:
             p.write_text(yaml.safe_dump(m, sort_keys=False))

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from arch_bt.errors import ConfigError, ConfigIssue
 from arch_bt.yamlio import Issues, Section, load_yaml
 
 SCHEMA = "arch-bt/suite/1"
@@ -219,13 +220,17 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
             if "checkpoint" in opts:  # a learned policy's file, relative to this suite file
                 ck = opts["checkpoint"]
                 path = (base / str(ck)).resolve() if isinstance(ck, str) else None
-                if path is None or not path.is_file():
-                    ps.error(("options", "checkpoint"), f"checkpoint not found: {ck!r}"
-                             + (f" (resolved: {path})" if path else ""))
+                try:
+                    found = path is not None and path.is_file()
+                except OSError:  # a name too long for the file system
+                    found = False
+                if not found:
+                    shown = ck if not isinstance(ck, str) or len(ck) <= 80 else ck[:77] + "..."
+                    ps.error(("options", "checkpoint"), f"checkpoint not found: {shown!r}")
                 else:
                     opts["checkpoint"] = str(path)
             policy = PolicySpec(pname, opts)
-    elif raw is not None:
+    elif root.has("policy"):  # (a missing key is reported by check_keys)
         root.error("policy", "expected a policy name or {name, options}")
 
     insert = root.string("insert", default="learned", choices=("learned", "scripted"))
@@ -277,7 +282,9 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
                 faults.append(fault)
 
     issues.raise_if_any()
-    assert task is not None and tree is not None and policy is not None
+    if task is None or tree is None or policy is None:  # each has an issue above; never silent
+        raise ConfigError([ConfigIssue(doc.file, "", None, "incomplete suite: task, tree and "
+                                                          "policy are required")])
     return SuiteSpec(name=name, file=doc.file, task=task, tree=tree, policy=policy,
                      trials=trials, seed=seed, horizon=horizon, parts=parts,
                      perception=perception, randomization=rnd, faults=tuple(faults),
