@@ -19,7 +19,8 @@ Sources, in the order :meth:`part_pose` trusts them:
 - ``camera``: the latest accepted estimate.
 
 A new frame (:meth:`refresh`) replaces a part's belief only with a good estimate (not poor) of a
-part the robot does not hide: the arm's own pixels are known (a robot renders its own links at
+part the robot does not hide (or, when the belief is only a guess, released or stale, with any
+estimate from a clear view): the arm's own pixels are known (a robot renders its own links at
 its joint angles; here the renderer's segmentation of the robot body), and an estimate of a part
 more than ``max_occlusion`` of whose camera-facing surface the arm covers is biased (measured:
 a leg under the closing fingers estimated 10 mm low and *not* flagged poor; GRASP booked the
@@ -207,6 +208,20 @@ class PerceptionWorld:
                 continue  # tracked by the hand
             if last is not None and last.source is PoseSource.ASSEMBLED:
                 self._check_assembled(n, e, hidden, good)
+                continue
+            clear_but_poor = (e.pose is not None and e.poor and hidden <= self.max_occlusion
+                              and last is not None and (last.stale or last.source
+                                                        is PoseSource.RELEASED))
+            if clear_but_poor:
+                # a clear view gives only a poor estimate, but what it replaces is a guess (where
+                # the hand let go, or a pose asked for and not confirmed): the part may have
+                # fallen since (an FMB peg tipped over in the fixture was grasped, and missed,
+                # four times at the pose where the hand had released it); the camera's pose,
+                # with its low confidence, is the better one, and looking again would not help
+                log.info("perception: %s seen clearly but poorly (%s); taking the camera's pose "
+                         "over its %s one", n, ", ".join(e.reasons), last.source.value)
+                self._estimates[n] = e
+                self._beliefs[n] = Belief(e.pose, PoseSource.CAMERA, e.confidence, now, hidden)
                 continue
             if not good and last is not None and last.pose is not None:
                 # Not seen, seen too little to trust, or hidden by the arm: keep what was known,

@@ -294,3 +294,33 @@ def test_oracle_regrasps_when_the_robot_s_idea_of_its_grasp_is_wrong():
     slid = Pose(tuple((truth.p + [0.0, 0.0, 0.006]).tolist()), truth.orientation)
     d = OraclePolicy(ctx).decide(obs(slid), options, [])
     assert d.choice == "PLACE(leg_1)" and "believes" in d.reason
+
+
+@pytest.mark.sim
+def test_a_clear_but_poor_estimate_replaces_a_guess_not_a_good_estimate():
+    """Where the hand let go is a guess (the part may have tipped over since): a clear view's
+    estimate, even a poor one, replaces it. A good camera belief is not replaced by a poor
+    estimate."""
+    from perception.estimator import PoseEstimate
+    from perception.world import PerceptionWorld, PoseSource
+
+    task, scene = _beam()
+    try:
+        world = PerceptionWorld(scene.backend, task)
+        good = world.part_pose("leg_1")
+        fallen = Pose(tuple((good.p + [0.03, 0.0, -0.03]).tolist()), (0.7071068, 0.0, 0.0, 0.7071068))
+        real = world.estimator.estimate
+        world.estimator.estimate = lambda obs, n: (PoseEstimate(
+            n, fallen, 0.7, 0.002, 0.25, 300, True, ("inconsistent_view",), 0.01)
+            if n == "leg_1" else real(obs, n))
+        world.refresh(["leg_1"])  # a good camera belief: kept
+        assert world.belief("leg_1").pose.distance_to(good)[0] < 1e-12
+        world.state.held = "leg_1"  # booked held, then released where the hand is: a guess
+        world.state.held = None
+        assert world.belief("leg_1").source is PoseSource.RELEASED
+        world.refresh(["leg_1"])  # the arm is out of the view: the camera's pose wins
+        b = world.belief("leg_1")
+        assert b.source is PoseSource.CAMERA and b.pose.distance_to(fallen)[0] < 1e-12
+        assert b.confidence < 0.6 and not world.needs_look("leg_1")
+    finally:
+        scene.close()
