@@ -415,3 +415,47 @@ def test_every_mutant_of_a_shipped_file_is_accepted_or_refused_with_its_location
                     assert str(p) in issue.file or issue.file.endswith(".yaml"), str(e)
         finally:
             p.unlink(missing_ok=True)
+
+
+def test_a_knock_out_of_the_fixture_has_a_chance_at_every_placement():
+    """A peg placed in the fixture, picked up and placed again gets a second chance of being
+    knocked out (it used to get one per episode)."""
+    from arch_bt.geometry import Pose
+    from arch_bt.suite.faults import FaultyBackend
+    from arch_bt.suite.spec import Fault
+
+    task = load_task(REPO / "tasks" / "fmb.yaml")
+    slot = task.fixed_pose("fixture") @ task.geometry("fixture").sites["slot"]
+
+    class Inner:
+        sim_time = 0.0
+        pushes: list = []
+
+        def body_names(self):
+            return ["fixture", *task.movable_parts]
+
+        def body_pose(self, name):
+            if name == "fixture":
+                return task.fixed_pose("fixture")
+            return slot if name == "hexagon" else Pose((-5.0, -5.0, 0.0))
+
+        def body_velocity(self, name):
+            return np.zeros(3)
+
+        def apply_force(self, name, force, duration):
+            self.pushes.append(name)
+
+        def step(self):
+            pass
+
+    world = _World(task)
+    inner = Inner()
+    be = FaultyBackend(inner, (Fault("knock_out_of_fixture", probability=1.0),),
+                       np.random.default_rng(0), world, task)
+    be.step(3)
+    assert inner.pushes == ["hexagon"]  # once per placement, not every step
+    world.state.held = "hexagon"  # picked up again ...
+    be.step()
+    world.state.held = None  # ... and placed again
+    be.step(3)
+    assert inner.pushes == ["hexagon", "hexagon"]
