@@ -468,9 +468,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _nearest_existing(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_output(path: Path, folder: bool = False) -> None:
+    """Refuse, before any work is done, an output that cannot be written: a file where a folder
+    is wanted or the reverse, a missing folder for a file, no write permission."""
+    import tempfile
+
+    def probe(folder_: Path) -> bool:  # permissions alone say yes to root, and to /proc
+        try:
+            with tempfile.TemporaryFile(dir=folder_):
+                return True
+        except OSError:
+            return False
+
+    if folder:
+        if path.exists() and not path.is_dir():
+            raise InputError(f"{path}: exists and is not a folder; expected an output folder")
+        base = _nearest_existing(path)
+        if not base.is_dir() or not probe(base):
+            raise InputError(f"{path}: cannot create it ({base} is not a writable folder)")
+        return
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; expected an output file")
+    parent = path.absolute().parent
+    if not parent.is_dir():
+        raise InputError(f"{path}: its folder {parent} does not exist")
+    if not probe(parent):
+        raise InputError(f"{path}: cannot write into {parent}")
+
+
+#: commands whose --out is a folder (every other --out is a file)
+_FOLDER_OUTPUTS = {"run"}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        out = getattr(args, "out", None)
+        if isinstance(out, Path):
+            check_output(out, folder=args.group in _FOLDER_OUTPUTS)
+        logdir = getattr(args, "logdir", None)
+        if isinstance(logdir, Path):
+            check_output(logdir, folder=True)
         return args._run(args)
     except ConfigError as e:
         print(str(e), file=sys.stderr)

@@ -55,6 +55,16 @@ class TrainConfig:
     threads: int = 2
 
 
+#: training configs name their task relative to the repository root (whatever the working
+#: directory of ``arch train``)
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def task_path(task: str) -> Path:
+    p = Path(task)
+    return p if p.is_absolute() else REPO_ROOT / p
+
+
 def load_config(path: str | Path | None, overrides: list[str]) -> TrainConfig:
     """Config from YAML (unknown keys and bad values are errors with file and key), then
     ``KEY=VALUE`` overrides."""
@@ -273,7 +283,7 @@ def train_arbiter(data: list[Path], out: Path, cfg: TrainConfig, logdir: Path | 
         if ds.vocab != vocab:
             raise TrainError(f"{p}: parts {ds.vocab.parts} / skills {ds.vocab.skills} differ "
                              f"from {data[0]}'s {vocab.parts} / {vocab.skills}")
-    task = load_task(cfg.task)
+    task = load_task(task_path(cfg.task))
     missing = [p for p in vocab.parts if p not in task.order]
     if missing:  # a suite may spawn a subset of the task's parts (the FMB Hexagon alone)
         raise TrainError(f"{cfg.task}: has no parts {', '.join(missing)} of the "

@@ -459,3 +459,30 @@ def test_a_knock_out_of_the_fixture_has_a_chance_at_every_placement():
     world.state.held = None  # ... and placed again
     be.step(3)
     assert inner.pushes == ["hexagon", "hexagon"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["task", "render", BEAM_TASK, "--out"], ["perceive", BEAM_TASK, "--out"],
+    ["run", REPO / "scenarios" / "smoke.yaml", "--out"],
+    ["demo", "record", REPO / "scenarios" / "demos" / "beam.yaml", "--out"],
+    ["train", "arbiter", REPO / "data" / "demos_beam_10.hdf5", "--config",
+     REPO / "arch_dit" / "configs" / "beam.yaml", "--out"],
+    ["tree", "schema", "--out"],
+])
+@pytest.mark.parametrize("where", ["/proc/arch_bt_out", "missing_dir/sub/out", "a_file/out"])
+def test_every_command_refuses_an_unwritable_output_before_working(tmp_path, capsys, argv,
+                                                                   where):
+    (tmp_path / "a_file").write_text("x")
+    out = Path(where) if where.startswith("/") else tmp_path / where
+    if argv[0] == "run" and where == "missing_dir/sub/out":
+        return  # a folder output: its missing parents are created
+    err = _refusal(tmp_path, capsys, *argv, out)
+    assert len(err.strip().splitlines()) == 1 and str(out) in err
+
+
+def test_a_training_config_names_its_task_from_the_repository_root(tmp_path, monkeypatch):
+    from arch_dit.train import task_path
+
+    monkeypatch.chdir(tmp_path)  # arch train run from elsewhere
+    assert task_path("tasks/beam.yaml") == BEAM_TASK
+    assert task_path(str(BEAM_TASK)) == BEAM_TASK
