@@ -19,7 +19,7 @@ import yaml
 from arch_bt.cli import main
 from arch_bt.errors import ConfigError
 from arch_bt.suite.metrics import TrialRecord
-from arch_bt.suite.runner import run_suite, suite_fingerprint, trial_path
+from arch_bt.suite.runner import run_suite, suite_fingerprint
 from arch_bt.suite.spec import load_suite
 from arch_bt.tasks import load_task
 from tests.conftest import REPO
