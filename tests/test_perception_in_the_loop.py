@@ -324,3 +324,54 @@ def test_a_clear_but_poor_estimate_replaces_a_guess_not_a_good_estimate():
         assert b.confidence < 0.6 and not world.needs_look("leg_1")
     finally:
         scene.close()
+
+
+def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
+    """The fingers stay closed on the part when opened (measured: an FMB arch rose with the
+    hand and fell off on the way home while booked home): the release reports it, keeps the
+    part booked as held and does not retreat."""
+    from types import SimpleNamespace
+
+    from skills.insert.skill import InsertParams, InsertSkill
+
+    class Stuck:
+        control_dt = 0.008
+        workcell = SimpleNamespace(gripper=SimpleNamespace(max_width=0.08, grasp_force=30.0))
+
+        def __init__(self, opens: bool):
+            self.opens, self.width, self.moved = opens, 0.043, False
+
+        def gripper_command(self, width, force):
+            if self.opens:
+                self.width = width
+
+        def gripper_width(self):
+            return self.width
+
+        def ee_pose(self):
+            return Pose((0.5, 0.0, 0.2))
+
+        def joint_positions(self):
+            return np.zeros(7)
+
+        def solve_ik(self, *a, **k):
+            return np.zeros(7)
+
+        def command_joint_positions(self, q):
+            self.moved = True
+
+    def release(be):
+        ctx = SimpleNamespace(backend=be, world=fake_context().world)
+        ctx.world.state.held = "leg_1"
+        gen = InsertSkill(strategy=SimpleNamespace(act=lambda o: np.zeros(6), residual=False)
+                          )._release(ctx, InsertParams("leg_1"))
+        try:
+            while True:
+                next(gen)
+        except StopIteration as stop:
+            return stop.value, ctx.world.state.held
+
+    stuck = Stuck(opens=False)
+    assert release(stuck) == (False, "leg_1") and not stuck.moved
+    free = Stuck(opens=True)
+    assert release(free) == (True, None) and free.moved

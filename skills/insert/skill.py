@@ -13,7 +13,8 @@ elapsed -> ``timeout``.
 
 Who releases: INSERT does. After a success it marks ``o`` done, opens the gripper and retreats
 ``retreat`` m straight up (as the paper's primitive ends with an empty hand); ``held`` is
-cleared once the fingers are open. With ``release=False`` it stops holding the part in place
+cleared once the fingers are open. Fingers that do not open (they stay closed on the part) end
+the primitive with ``not_released``, the part not done and still held, and no retreat. With ``release=False`` it stops holding the part in place
 and ``held`` stays ``o``, for callers that want to inspect the joint first.
 
 Precondition on the start: the tip must be at a pre-insert pose above g (within
@@ -42,6 +43,8 @@ from skills.insert.observation import InsertFrames, build_observation, insertion
 
 log = logging.getLogger(__name__)
 
+#: m: the fingers count as open within this of the commanded opening
+RELEASE_SLACK = 0.01
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "insert" / "insert_hexagon.zip"
 
 
@@ -221,7 +224,17 @@ class InsertSkill:
                     details = dict(steps=k, seconds=k * be.control_dt, peak_force=peak,
                                    remaining=err.remaining, lateral=err.lateral, angle=err.angle)
                     if params.release:
-                        yield from self._release(ctx, params)
+                        released = yield from self._release(ctx, params)
+                        if not released:
+                            # the fingers stayed closed on the part (measured: an FMB arch
+                            # rose with the hand and fell off on the way home, booked home):
+                            # the insertion is not done until the hand is free
+                            ctx.world.state.mark_undone(params.part)
+                            ctx.world.disassembled(params.part)
+                            return SkillResult.failure(
+                                "not_released", f"INSERT {params.part}: home, but the fingers "
+                                f"stay at {be.gripper_width() * 1e3:.1f} mm when opened",
+                                **details)
                     if params.release and ctx.world.source == "ground_truth":
                         # Look again: a part can come out after the release (stool trials 9
                         # and 18: a foot sprang 25 mm off its leg, still booked). Only where the
@@ -269,11 +282,18 @@ class InsertSkill:
             ctl.hold()
 
     def _release(self, ctx: SkillContext, params: InsertParams):
+        """Open the hand and retreat; returns False, without retreating, when the fingers do
+        not open (the hand still holds the part: lifting away would pull it out)."""
         be = ctx.backend
         g = be.workcell.gripper if hasattr(be, "workcell") else None
-        be.gripper_command(g.max_width if g else 0.08, g.grasp_force if g else 30.0)
-        for _ in range(int(round(0.4 / be.control_dt))):
+        target = g.max_width if g else 0.08
+        be.gripper_command(target, g.grasp_force if g else 30.0)
+        for k in range(int(round(1.0 / be.control_dt))):
             yield
+            if k >= int(round(0.4 / be.control_dt)) and be.gripper_width() > target - RELEASE_SLACK:
+                break
+        if be.gripper_width() < target - RELEASE_SLACK:
+            return False
         ctx.world.state.held = None
         start = be.ee_pose()
         q = be.joint_positions()
@@ -286,6 +306,7 @@ class InsertSkill:
             q = q_new
             be.command_joint_positions(q)
             yield
+        return True
 
     def _frames(self, ctx: SkillContext, params: InsertParams) -> InsertFrames:
         """The insertion's frames from what the robot knows: the estimated goal and, when the
