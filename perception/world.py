@@ -195,10 +195,12 @@ class PerceptionWorld:
         for n in todo:
             e = self.estimator.estimate(obs, n)
             last = self._beliefs.get(n)
-            hidden = 0.0
-            for P in (e.pose, last.pose if last is not None else None):
-                if P is not None:
-                    hidden = max(hidden, self.occlusion(obs, P, n))
+            # how much of the part the arm hides: where the camera found it, else (nothing
+            # found) where it was believed to be. Never the old pose of a part found elsewhere:
+            # a foot that slipped out of the hand was kept at the hand's pose, 0.5 m away,
+            # through eight failed grasps because the arm "hid" that empty spot.
+            at = e.pose if e.pose is not None else (last.pose if last is not None else None)
+            hidden = self.occlusion(obs, at, n) if at is not None else 0.0
             good = e.pose is not None and not e.poor and hidden <= self.max_occlusion
             if good:
                 self._seen.add(n)
