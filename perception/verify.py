@@ -39,15 +39,20 @@ class ViewContext:
 
     @staticmethod
     def build(depth, mask, K, world_from_camera, dilate_px: int = 2) -> "ViewContext":
-        m = mask.copy()
-        for _ in range(dilate_px):
-            d = m.copy()
-            d[1:, :] |= m[:-1, :]
-            d[:-1, :] |= m[1:, :]
-            d[:, 1:] |= m[:, :-1]
-            d[:, :-1] |= m[:, 1:]
-            m = d
-        return ViewContext(depth, m, K, world_from_camera)
+        return ViewContext(depth, dilate(mask, dilate_px), K, world_from_camera)
+
+
+def dilate(mask: np.ndarray, px: int) -> np.ndarray:
+    """``mask`` grown by ``px`` pixels (4-neighbourhood), a new array."""
+    m = mask.copy()
+    for _ in range(px):
+        d = m.copy()
+        d[1:, :] |= m[:-1, :]
+        d[:-1, :] |= m[1:, :]
+        d[:, 1:] |= m[:, :-1]
+        d[:, :-1] |= m[:, 1:]
+        m = d
+    return m
 
 
 @dataclass(frozen=True)
@@ -126,4 +131,4 @@ def evaluate(points_w: np.ndarray, index: ModelIndex, T_wm: np.ndarray, view: Vi
     return Evidence(fitness, residual, float(bad.mean()), chamfer)
 
 
-__all__ = ["ViewContext", "Evidence", "ModelIndex", "evaluate", "facing_points"]
+__all__ = ["Evidence", "ModelIndex", "ViewContext", "dilate", "evaluate", "facing_points"]

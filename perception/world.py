@@ -45,7 +45,7 @@ from perception.estimator import PoseEstimate, PoseEstimator
 from perception.models import model_from_geometry
 from perception.sensor import Sensor
 from perception.symmetry import add_s, pose_error
-from perception.verify import facing_points
+from perception.verify import dilate, facing_points
 from perception.cloud import project
 
 log = logging.getLogger(__name__)
@@ -168,15 +168,8 @@ class PerceptionWorld:
         inside = (col >= 0) & (col < W) & (row >= 0) & (row < H) & (z > 0)
         hid = np.zeros(len(F), bool)
         r, c = row[inside], col[inside]
-        # dilate the robot's pixels by two: a learned segmenter's masks are eroded at the edges
-        m = robot
-        for _ in range(2):
-            d = m.copy()
-            d[1:, :] |= m[:-1, :]
-            d[:-1, :] |= m[1:, :]
-            d[:, 1:] |= m[:, :-1]
-            d[:, :-1] |= m[:, 1:]
-            m = d
+        # the robot's pixels grown by two: a learned segmenter's masks are eroded at the edges
+        m = dilate(robot, 2)
         hid[np.nonzero(inside)[0]] = m[r, c] & (obs.depth[r, c] < z[inside] - 0.002)
         return float(hid.mean())
 
