@@ -218,9 +218,13 @@ class InsertSkill:
                 if err.within(tol):
                     ctl.hold()
                     ctx.world.state.mark_done(params.part)
-                    # home: from now on the part is where its goal is on its receptacle (the
-                    # assembly's geometry), not where a camera would put it
-                    ctx.world.assembled(params.part, frames.goal)
+                    # home: from now on the part is where the hand put it (the arm's
+                    # kinematics with the booked grasp, at depth in its joint), not where a
+                    # camera would put it. Not the goal itself: the goal carries the error of
+                    # the receptacle's estimate, which the joint's walls corrected (a leg home
+                    # although its base estimate was 4 mm off was booked 4 mm off, and the foot
+                    # put on it missed)
+                    ctx.world.assembled(params.part, ctx.world.part_pose(params.part))
                     details = dict(steps=k, seconds=k * be.control_dt, peak_force=peak,
                                    remaining=err.remaining, lateral=err.lateral, angle=err.angle)
                     if params.release:
