@@ -11,8 +11,8 @@ Sources, in the order :meth:`part_pose` trusts them:
 - ``fixed``: the task file;
 - ``hand``: a part in the gripper is tracked by kinematics, as a robot does: GRASP books its
   grasp with :meth:`grasped`, and from then on its pose is the end effector's composed with it;
-- ``assembled``: a part INSERT booked home is where its goal is on its receptacle
-  (:meth:`assembled`; the assembly's geometry, checked by the arm's depth and the wrist);
+- ``assembled``: a part INSERT booked home is where the hand put it, at depth in its joint
+  (:meth:`assembled`; the arm's kinematics with the booked grasp);
   a camera estimate does not move it (a camera cannot see how deep a prism sits in its socket),
   it can only contradict it (:meth:`contradicted`);
 - ``released``: where the hand left a part it let go of, until the camera sees it again;
