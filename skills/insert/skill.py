@@ -219,12 +219,13 @@ class InsertSkill:
                     ctl.hold()
                     ctx.world.state.mark_done(params.part)
                     # home: from now on the part is where the hand put it (the arm's
-                    # kinematics with the booked grasp, at depth in its joint), not where a
+                    # kinematics with the booked grasp, seated in its joint), not where a
                     # camera would put it. Not the goal itself: the goal carries the error of
                     # the receptacle's estimate, which the joint's walls corrected (a leg home
                     # although its base estimate was 4 mm off was booked 4 mm off, and the foot
                     # put on it missed)
-                    ctx.world.assembled(params.part, ctx.world.part_pose(params.part))
+                    ctx.world.assembled(params.part, self._seated_pose(ctx, params.part,
+                                                                       frames.goal, err))
                     details = dict(steps=k, seconds=k * be.control_dt, peak_force=peak,
                                    remaining=err.remaining, lateral=err.lateral, angle=err.angle)
                     if params.release:
@@ -338,6 +339,17 @@ class InsertSkill:
         axis = joint_axis_in_part(task, params.part)  # the star's is not its frame origin
         goal = goal @ axis @ Pose.from_xyz_rpy((0, 0, 0), (0.0, 0.0, turn)) @ axis.inverse()
         return replace(frames, goal=goal, tcp_from_part=tcp_from_part)
+
+    @staticmethod
+    def _seated_pose(ctx: SkillContext, part: str, goal: Pose, err) -> Pose:
+        """Where the hand put ``part`` (its pose by the arm's kinematics with the booked grasp)
+        moved the ``remaining`` depth down its joint's axis: success is called within the
+        depth tolerance, and the part then seats (booked at the success pose itself, legs
+        were 2.7 mm high, median)."""
+        here = ctx.world.part_pose(part)
+        axis = (goal @ joint_axis_in_part(ctx.task, part)).rotation[:, 2]
+        p = here.p - max(0.0, float(err.remaining)) * axis
+        return Pose(tuple(p.tolist()), here.orientation)
 
     def _true_error(self, ctx: SkillContext, part: str):
         """Error of the part (world model's estimate) from the goal carried by the receptacle's
