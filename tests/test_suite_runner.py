@@ -35,7 +35,10 @@ def fake_trial(s: SuiteSpec, i: int, out: Path) -> TrialRecord:
 
 
 def strip(records):
-    return [record_to_json(r) | {"wall_s": 0.0, "error": (r.error or "").splitlines()[-1:]}
+    # wall time and the run's fingerprint (it follows the working tree's git state, which an
+    # edit during the test changes) are not the episode's result
+    return [record_to_json(r) | {"wall_s": 0.0, "error": (r.error or "").splitlines()[-1:],
+                                 "fingerprint": None}
             for r in records]
 
 
