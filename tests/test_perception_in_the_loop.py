@@ -375,3 +375,25 @@ def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
     assert release(stuck) == (False, "leg_1") and not stuck.moved
     free = Stuck(opens=True)
     assert release(free) == (True, None) and free.moved
+
+
+def test_a_seated_part_is_booked_at_its_goal_unless_the_joint_corrected_the_goal():
+    """Home within the clearance of its goal: booked at the goal (the receptacle's belief is
+    the better one); far from it (the receptacle's estimate was wrong and the joint's walls
+    put the part right): booked where the hand put it, seated down the joint's axis."""
+    from types import SimpleNamespace
+
+    from skills.insert.skill import InsertSkill
+
+    ctx = fake_context()
+    goal = ctx.task.goal_pose("leg_1")
+    err = SimpleNamespace(remaining=0.002)
+
+    def booked(offset):
+        here = Pose(tuple((goal.p + offset).tolist()), goal.orientation)
+        ctx.backend.poses["leg_1"] = here
+        return InsertSkill._seated_pose(ctx, "leg_1", goal, err)
+
+    assert booked(np.array([0.001, 0.0, 0.002])) == goal
+    far = booked(np.array([0.004, 0.0, 0.002]))
+    assert np.allclose(far.p, goal.p + [0.004, 0.0, 0.0])  # the hand's x-y, seated in depth

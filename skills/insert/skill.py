@@ -36,7 +36,7 @@ import numpy as np
 from arch_bt.cad.registry import CAD_KINDS
 from arch_bt.geometry import Pose
 from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
-from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
+from arch_bt.tasks.joints import joint_axis_in_part, joint_clearance, joint_symmetry_order
 from arch_bt.tasks.spec import Tolerances
 from skills.insert.controller import ControllerConfig, TwistController, compose_action, make_base
 from skills.insert.observation import InsertFrames, build_observation, insertion_error
@@ -45,6 +45,9 @@ log = logging.getLogger(__name__)
 
 #: m: the fingers count as open within this of the commanded opening
 RELEASE_SLACK = 0.01
+#: m beyond the joint's clearance: a seated part this far from its goal was put there by the
+#: joint's walls, not by the goal (the grasp's own error is about 0.5 mm median, 1.2 mm p90)
+SEAT_DISAGREEMENT = 0.002
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "insert" / "insert_hexagon.zip"
 
 
@@ -218,12 +221,8 @@ class InsertSkill:
                 if err.within(tol):
                     ctl.hold()
                     ctx.world.state.mark_done(params.part)
-                    # home: from now on the part is where the hand put it (the arm's
-                    # kinematics with the booked grasp, seated in its joint), not where a
-                    # camera would put it. Not the goal itself: the goal carries the error of
-                    # the receptacle's estimate, which the joint's walls corrected (a leg home
-                    # although its base estimate was 4 mm off was booked 4 mm off, and the foot
-                    # put on it missed)
+                    # home: from now on the part is seated in its joint (see _seated_pose),
+                    # not where a camera would put it
                     ctx.world.assembled(params.part, self._seated_pose(ctx, params.part,
                                                                        frames.goal, err))
                     details = dict(steps=k, seconds=k * be.control_dt, peak_force=peak,
@@ -342,12 +341,19 @@ class InsertSkill:
 
     @staticmethod
     def _seated_pose(ctx: SkillContext, part: str, goal: Pose, err) -> Pose:
-        """Where the hand put ``part`` (its pose by the arm's kinematics with the booked grasp)
-        moved the ``remaining`` depth down its joint's axis: success is called within the
-        depth tolerance, and the part then seats (booked at the success pose itself, legs
-        were 2.7 mm high, median)."""
+        """The pose to book a seated part at: its goal on the receptacle's belief (the joint's
+        walls hold it within the clearance of it; measured 0.7 mm median on Beam), unless the
+        hand put it further from that goal than the clearance and the grasp's own error
+        allow (``SEAT_DISAGREEMENT`` beyond the clearance): then the receptacle's estimate was
+        wrong and the walls corrected it (a leg home although its base estimate was 4 mm off
+        was booked 4 mm off, and the foot put on it missed), and the part is booked where the
+        hand put it, moved the remaining depth down the joint's axis."""
         here = ctx.world.part_pose(part)
         axis = (goal @ joint_axis_in_part(ctx.task, part)).rotation[:, 2]
+        d = here.p - goal.p
+        lateral = float(np.linalg.norm(d - float(d @ axis) * axis))
+        if lateral <= joint_clearance(ctx.task, part) + SEAT_DISAGREEMENT:
+            return goal
         p = here.p - max(0.0, float(err.remaining)) * axis
         return Pose(tuple(p.tolist()), here.orientation)
 
