@@ -118,6 +118,11 @@ class PerceptionWorld:
         self.estimator = estimator if estimator is not None else PoseEstimator(
             {n: model_from_geometry(task.geometry(n)) for n in task.movable_parts})
         self.max_occlusion = float(max_occlusion)
+        #: whether a camera check that contradicts an assembled part withdraws its booking.
+        #: Off: measured on the Stool, 2 of 10 trials had a seated foot "seen" 88.7 deg tilted
+        #: or 64.8 mm along its leg by estimates not flagged poor (both truly home), and the
+        #: withdrawn bookings failed the trials; the checks are still recorded
+        self.unbook_on_contradiction = False
         self.state = _TrackingState(self._held_changed, state)
         self._estimates: dict[str, PoseEstimate] = {}
         self._beliefs: dict[str, Belief] = {}
@@ -247,7 +252,7 @@ class PerceptionWorld:
                 or tilt > CONTRADICTION[2]
             check.update(lateral_m=round(lateral, 4), along_m=round(along, 4),
                          tilt_rad=round(tilt, 4), contradicts=bool(bad))
-            if bad:
+            if bad and self.unbook_on_contradiction:
                 # the part is not where INSERT left it: the booking is withdrawn, and the
                 # camera's pose is the belief from now on
                 log.warning("perception: %s booked home but seen %.1f mm beside, %.1f mm along "
@@ -257,6 +262,10 @@ class PerceptionWorld:
                 self._estimates[name] = e
                 self._beliefs[name] = Belief(e.pose, PoseSource.CAMERA, e.confidence,
                                              self._now(), hidden)
+            elif bad:
+                log.info("perception: %s booked home, seen %.1f mm beside, %.1f mm along, "
+                         "%.1f deg tilted (recorded; the booking stands)", name, lateral * 1e3,
+                         along * 1e3, math.degrees(tilt))
             else:
                 self._beliefs[name] = replace(b, stamp=self._now(), occlusion=hidden)
         self._last_check[name] = check

@@ -163,11 +163,15 @@ def test_an_assembled_part_is_where_its_goal_is_until_the_camera_contradicts_it(
         b = world.belief("leg_1")
         assert b.source is PoseSource.ASSEMBLED and b.pose.distance_to(booked)[0] < 1e-12
         assert world.contradicted("leg_1") is None and "leg_1" in world.state.done
-        # the part is elsewhere (moved here as test set-up): the camera withdraws the booking
+        # the part is elsewhere (moved here as test set-up): the check records it; by default
+        # the booking stands (false contradictions measured on the Stool), and with
+        # unbook_on_contradiction the camera withdraws it
         be.reset_body_pose("leg_1", Pose(tuple((truth.p + [0.05, 0.0, 0.0]).tolist()),
                                          truth.orientation))
         world.refresh(["leg_1"])
-        assert world.contradicted("leg_1")["lateral_m"] > 0.04
+        assert world.contradicted("leg_1")["lateral_m"] > 0.04 and "leg_1" in world.state.done
+        world.unbook_on_contradiction = True
+        world.refresh(["leg_1"])
         assert "leg_1" not in world.state.done
         assert world.belief("leg_1").source is PoseSource.CAMERA
     finally:

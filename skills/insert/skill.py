@@ -261,7 +261,7 @@ class InsertSkill:
                         # it or tilted (the world model then withdraws the booking)
                         ctx.world.refresh([params.part])
                         seen = ctx.world.contradicted(params.part)
-                        if seen:
+                        if seen and params.part not in ctx.world.state.done:  # un-booked
                             return SkillResult.failure(
                                 "pulled_out", f"INSERT {params.part}: home by the arm, but seen "
                                 f"{seen['lateral_m'] * 1e3:.1f} mm beside, "
