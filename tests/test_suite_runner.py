@@ -123,7 +123,8 @@ def test_real_trials_are_reproducible_whatever_the_number_of_workers(tmp_path):
     assert [r.sim_s for r in serial] == [r.sim_s for r in pool]
     for a, b in zip(serial, pool):
         d1, d2 = (_without_wall_clock(record_to_json(r)) for r in (a, b))
-        d1.pop("trace"), d2.pop("trace")
+        for d in (d1, d2):  # the run's own metadata (the fingerprint follows git's state)
+            d.pop("trace"), d.pop("fingerprint")
         assert d1 == d2
         # records name their traces relative to their run folder
         assert a.trace == b.trace == f"traces/trial_{a.trial:04d}.jsonl"
