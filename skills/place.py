@@ -24,7 +24,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from arch_bt.geometry import Pose, symmetric_rotation_angle
+from arch_bt.geometry import Pose
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from arch_bt.spawn import footprint
 from skills.cartesian import ForceGuard, MoveOutcome
@@ -242,8 +242,7 @@ class Place:
         dt = float(np.linalg.norm(pose.p - target.p))
         # modulo the part's symmetry: an estimate names a symmetric part's frame as it likes (a
         # star standing in the fixture came back 144 deg "off", a fifth turn twice)
-        dr = symmetric_rotation_angle(pose.rotation, target.rotation, geom.z_symmetry_order,
-                                      None if geom.flip is None else geom.flip.rotation)
+        dr = geom.rotation_error(pose.rotation, target.rotation)
         if dt > tol_pos or dr > math.radians(tol_rot):
             return [Violation("place_error", f"part rests {dt * 1000:.1f} mm / {math.degrees(dr):.1f} deg "
                               "from the place pose")]

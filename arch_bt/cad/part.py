@@ -69,6 +69,13 @@ class PartGeometry:
         a = math.radians(self.flip_axis_deg)
         return Pose((0.0, 0.0, 0.0), (math.cos(a), math.sin(a), 0.0, 0.0))
 
+    def rotation_error(self, Ra: np.ndarray, Rb: np.ndarray) -> float:
+        """Angle (rad) between two orientations of this part modulo its symmetry."""
+        from arch_bt.geometry import symmetric_rotation_angle
+
+        return symmetric_rotation_angle(Ra, Rb, self.z_symmetry_order,
+                                        None if self.flip is None else self.flip.rotation)
+
     def volume(self) -> float:
         """Volume of the closed solids (m^3)."""
         return float(sum(s.volume() for s in self.solids))

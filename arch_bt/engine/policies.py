@@ -31,7 +31,6 @@ import numpy as np
 from arch_bt.engine.arbiter import Decision, DecisionRecord, Observation, Option
 from arch_bt.engine.conditions import insertion_error
 from arch_bt.errors import ArchError
-from arch_bt.geometry import symmetric_rotation_angle
 
 log = logging.getLogger(__name__)
 
@@ -134,8 +133,7 @@ class OraclePolicy:
         b = observation.ee_pose.inverse() @ believed
         t = be.ee_pose().inverse() @ be.body_pose(part)
         dt = float(np.linalg.norm(b.p - t.p))
-        dr = symmetric_rotation_angle(b.rotation, t.rotation, geom.z_symmetry_order,
-                                      None if geom.flip is None else geom.flip.rotation)
+        dr = geom.rotation_error(b.rotation, t.rotation)
         if dt > GRASP_BELIEF_TOL[0] or dr > GRASP_BELIEF_TOL[1]:
             return f"{dt * 1e3:.1f} mm / {math.degrees(dr):.1f} deg"
         return ""
