@@ -26,7 +26,8 @@ more than ``max_occlusion`` of whose camera-facing surface the arm covers is bia
 a leg under the closing fingers estimated 10 mm low and *not* flagged poor; GRASP booked the
 grasp from it and INSERT then pushed the leg's true tip onto the base's rim). A part asked for
 but not seen well keeps its belief, marked ``stale``: :meth:`needs_look` tells a primitive to
-move the arm out of the view and look again before acting on it.
+move the arm out of the view and look again before acting on it. An estimate sunk into the
+table top is first lifted onto it (:mod:`perception.support`).
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from perception.errors import PartNotPerceived
 from perception.estimator import PoseEstimate, PoseEstimator
 from perception.models import model_from_geometry
 from perception.sensor import Sensor
+from perception.support import lift_out_of_table
 from perception.symmetry import add_s, pose_error
 from perception.verify import dilate, facing_points
 from perception.cloud import project
@@ -191,7 +193,7 @@ class PerceptionWorld:
         self.frames += 1
         now = self._now()
         for n in todo:
-            e = self.estimator.estimate(obs, n)
+            e = self._out_of_table(self.estimator.estimate(obs, n))
             last = self._beliefs.get(n)
             # how much of the part the arm hides: where the camera found it, else (nothing
             # found) where it was believed to be. Never the old pose of a part found elsewhere:
@@ -238,6 +240,18 @@ class PerceptionWorld:
                                       stale=not good)
             if e.poor:
                 log.warning("perception: %s is a poor estimate (%s)", n, ", ".join(e.reasons))
+
+    def _out_of_table(self, e: PoseEstimate) -> PoseEstimate:
+        """The estimate lifted out of the table top when it sank into it (see
+        :mod:`perception.support`)."""
+        if e.pose is None:
+            return e
+        pose, lift = lift_out_of_table(e.pose, self.estimator.models[e.name])
+        if lift == 0.0:
+            return e
+        log.info("perception: %s estimated %.1f mm into the table; lifted onto it", e.name,
+                 lift * 1e3)
+        return replace(e, pose=pose, lifted_m=lift)
 
     def _check_assembled(self, name: str, e: PoseEstimate, hidden: float, good: bool) -> None:
         b = self._beliefs[name]
