@@ -98,9 +98,9 @@ class PoseEstimate:
     # one-way Chamfer gap (m); inf when there was none
     rival_score_gap: float = math.inf
     rival_chamfer_gap_m: float = math.inf
-    #: (m) how far the pose was lifted out of the table top after the fit
-    #: (:func:`perception.support.lift_out_of_table`); 0 when it did not sink into it
-    lifted_m: float = 0.0
+    #: (m) how far the pose was moved along world z onto the table top after the fit
+    #: (:func:`perception.support.onto_table`: > 0 lifted out of it, < 0 lowered onto it)
+    support_dz_m: float = 0.0
 
     @property
     def confidence(self) -> float:

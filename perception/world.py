@@ -27,7 +27,7 @@ a leg under the closing fingers estimated 10 mm low and *not* flagged poor; GRAS
 grasp from it and INSERT then pushed the leg's true tip onto the base's rim). A part asked for
 but not seen well keeps its belief, marked ``stale``: :meth:`needs_look` tells a primitive to
 move the arm out of the view and look again before acting on it. An estimate sunk into the
-table top is first lifted onto it (:mod:`perception.support`).
+table top, or floating with nothing under it, is first moved onto it (:mod:`perception.support`).
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ from perception.errors import PartNotPerceived
 from perception.estimator import PoseEstimate, PoseEstimator
 from perception.models import model_from_geometry
 from perception.sensor import Sensor
-from perception.support import lift_out_of_table
+from perception.support import Box, onto_table
 from perception.symmetry import add_s, pose_error
 from perception.verify import dilate, facing_points
 from perception.cloud import project
@@ -108,6 +108,13 @@ class _TrackingState(AssemblyState):
             self._on_held_change(old, value)
 
 
+def _box_of_fixed(task, name: str) -> Box:
+    lo, hi = task.geometry(name).bounds()
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    return Box.of(task.fixed_pose(name).transform_points(corners))
+
+
 class PerceptionWorld:
     source = "perception"
 
@@ -132,6 +139,8 @@ class PerceptionWorld:
         self._seen: set[str] = set()  # parts the last refresh observed well
         self._last_check: dict[str, dict] = {}  # assembled parts: the last camera check
         self.frames = 0
+        #: world boxes of the fixed parts, which a free part may rest on
+        self._fixed_boxes = [_box_of_fixed(task, n) for n in task.fixed_parts]
         self.refresh()
 
     # ------------------------------------------------------------------ bookkeeping
@@ -192,8 +201,9 @@ class PerceptionWorld:
         obs = self.sensor.capture(self._backend)
         self.frames += 1
         now = self._now()
+        raw = {n: self.estimator.estimate(obs, n) for n in todo}
         for n in todo:
-            e = self._out_of_table(self.estimator.estimate(obs, n))
+            e = self._on_support(raw[n], raw)
             last = self._beliefs.get(n)
             # how much of the part the arm hides: where the camera found it, else (nothing
             # found) where it was believed to be. Never the old pose of a part found elsewhere:
@@ -241,17 +251,29 @@ class PerceptionWorld:
             if e.poor:
                 log.warning("perception: %s is a poor estimate (%s)", n, ", ".join(e.reasons))
 
-    def _out_of_table(self, e: PoseEstimate) -> PoseEstimate:
-        """The estimate lifted out of the table top when it sank into it (see
-        :mod:`perception.support`)."""
-        if e.pose is None:
+    def _on_support(self, e: PoseEstimate, frame: dict[str, PoseEstimate]) -> PoseEstimate:
+        """A free part's estimate moved onto the table top when it sank into it, or floats
+        with nothing under it (:mod:`perception.support`); the other bodies are the fixed parts
+        and the other parts as this frame estimates them, else as believed."""
+        last = self._beliefs.get(e.name)
+        if e.pose is None or e.name == self.state.held or (
+                last is not None and last.source is PoseSource.ASSEMBLED):
             return e
-        pose, lift = lift_out_of_table(e.pose, self.estimator.models[e.name])
-        if lift == 0.0:
+        others = list(self._fixed_boxes)
+        for n in self._task.movable_parts:
+            if n == e.name:
+                continue
+            f = frame.get(n)
+            pose = f.pose if f is not None and f.pose is not None else (
+                self._beliefs[n].pose if n in self._beliefs else None)
+            if pose is not None:
+                others.append(Box.of(pose.transform_points(self.estimator.models[n].points)))
+        pose, dz = onto_table(e.pose, self.estimator.models[e.name].points, others)
+        if dz == 0.0:
             return e
-        log.info("perception: %s estimated %.1f mm into the table; lifted onto it", e.name,
-                 lift * 1e3)
-        return replace(e, pose=pose, lifted_m=lift)
+        log.info("perception: %s estimated %.1f mm %s the table top; moved onto it", e.name,
+                 abs(dz) * 1e3, "into" if dz > 0 else "above, with nothing under it,")
+        return replace(e, pose=pose, support_dz_m=dz)
 
     def _check_assembled(self, name: str, e: PoseEstimate, hidden: float, good: bool) -> None:
         b = self._beliefs[name]

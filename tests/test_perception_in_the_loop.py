@@ -8,6 +8,7 @@ from __future__ import annotations
 import io
 import json
 import textwrap
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -306,6 +307,7 @@ def test_a_clear_but_poor_estimate_replaces_a_guess_not_a_good_estimate():
     estimate, even a poor one, replaces it. A good camera belief is not replaced by a poor
     estimate."""
     from perception.estimator import PoseEstimate
+    from perception.support import onto_table
     from perception.world import PerceptionWorld, PoseSource
 
     task, scene = _beam()
@@ -313,6 +315,8 @@ def test_a_clear_but_poor_estimate_replaces_a_guess_not_a_good_estimate():
         world = PerceptionWorld(scene.backend, task)
         good = world.part_pose("leg_1")
         fallen = Pose(tuple((good.p + [0.03, 0.0, -0.03]).tolist()), (0.7071068, 0.0, 0.0, 0.7071068))
+        # lying on the table (an estimate sunk into it or floating would be moved onto it)
+        fallen = onto_table(fallen, world.estimator.models["leg_1"].points, [])[0]
         real = world.estimator.estimate
         world.estimator.estimate = lambda obs, n: (PoseEstimate(
             n, fallen, 0.7, 0.002, 0.25, 300, True, ("inconsistent_view",), 0.01)
@@ -401,3 +405,31 @@ def test_a_seated_part_is_booked_at_its_goal_unless_the_joint_corrected_the_goal
     assert booked(np.array([0.001, 0.0, 0.002])) == goal
     far = booked(np.array([0.004, 0.0, 0.002]))
     assert np.allclose(far.p, goal.p + [0.004, 0.0, 0.0])  # the hand's x-y, seated in depth
+
+
+@pytest.mark.sim
+def test_the_world_sets_a_floating_estimate_of_a_free_part_onto_the_table():
+    """A leg estimated 20 mm above the table with nothing under it rests on the table
+    (perception.support); the fixed parts and the other parts' beliefs are what it could rest
+    on."""
+    from perception.support import lowest_point_z
+    from perception.world import PerceptionWorld
+
+    task, scene = _beam()
+    try:
+        world = PerceptionWorld(scene.backend, task)
+        real = world.estimator.estimate
+
+        def floating(obs, n):
+            e = real(obs, n)
+            if n != "leg_1" or e.pose is None:
+                return e
+            return replace(e, pose=Pose(tuple((e.pose.p + [0.0, 0.0, 0.02]).tolist()),
+                                        e.pose.orientation))
+
+        world.estimator.estimate = floating
+        world.refresh(["leg_1"])
+        pts = world.estimator.models["leg_1"].points
+        assert lowest_point_z(world.part_pose("leg_1"), pts) == pytest.approx(0.0, abs=1e-9)
+    finally:
+        scene.close()
