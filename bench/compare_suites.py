@@ -5,7 +5,7 @@ intervals, and for every pair the exact McNemar test on the seeds both ran.
         --names "DiT (learned)" "oracle (privileged)" --out results/arch_beam_vs_oracle.json
 
 Each argument is a suite output folder (``results.json`` or, for a run in progress, its
-``trials/*.json``). ``--by-part`` adds the same comparison per spawned part (the FMB pegs of a
+``trials/*.json``), or a suite's results JSON itself (those committed under ``results/``). ``--by-part`` adds the same comparison per spawned part (the FMB pegs of a
 ``per_part`` suite)."""
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from arch_bt.suite.stats import mcnemar_p, wilson
 
 
 def load(run: Path) -> dict:
-    res = run / "results.json"
+    res = run if run.is_file() else run / "results.json"
     trials = []
     suite = {}
     if res.is_file():
