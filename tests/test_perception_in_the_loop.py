@@ -336,8 +336,10 @@ def test_a_clear_but_poor_estimate_replaces_a_guess_not_a_good_estimate():
 
 def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
     """The fingers stay closed on the part when opened (measured: an FMB arch rose with the
-    hand and fell off on the way home while booked home): the release reports it, keeps the
-    part booked as held and does not retreat."""
+    hand and fell off on the way home while booked home): the release lets the arm yield to
+    the contact and tries again; a finger pinned by the arm's push comes free then, one truly
+    stuck does not, and the release reports it, keeps the part booked as held and does not
+    retreat."""
     from types import SimpleNamespace
 
     from skills.insert.skill import InsertParams, InsertSkill
@@ -346,14 +348,18 @@ def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
         control_dt = 0.008
         workcell = SimpleNamespace(gripper=SimpleNamespace(max_width=0.08, grasp_force=30.0))
 
-        def __init__(self, opens: bool):
-            self.opens, self.width, self.moved = opens, 0.043, False
+        def __init__(self, opens: str):  # "at once", "once relaxed", "never"
+            self.opens, self.width, self.retreated, self.relaxed = opens, 0.043, False, 0
+            self.cmd = self.width
 
         def gripper_command(self, width, force):
-            if self.opens:
+            self.cmd = width
+            if self.opens == "at once":
                 self.width = width
 
         def gripper_width(self):
+            if self.opens == "once relaxed" and self.relaxed >= 10:
+                self.width = self.cmd
             return self.width
 
         def ee_pose(self):
@@ -363,10 +369,12 @@ def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
             return np.zeros(7)
 
         def solve_ik(self, *a, **k):
+            self.retreated = True
             return np.zeros(7)
 
         def command_joint_positions(self, q):
-            self.moved = True
+            if not self.retreated:
+                self.relaxed += 1
 
     def release(be):
         ctx = SimpleNamespace(backend=be, world=fake_context().world)
@@ -379,10 +387,12 @@ def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
         except StopIteration as stop:
             return stop.value, ctx.world.state.held
 
-    stuck = Stuck(opens=False)
-    assert release(stuck) == (False, "leg_1") and not stuck.moved
-    free = Stuck(opens=True)
-    assert release(free) == (True, None) and free.moved
+    stuck = Stuck("never")
+    assert release(stuck) == (False, "leg_1") and not stuck.retreated and stuck.relaxed > 0
+    free = Stuck("at once")
+    assert release(free) == (True, None) and free.retreated and free.relaxed == 0
+    pinned = Stuck("once relaxed")
+    assert release(pinned) == (True, None) and pinned.retreated and pinned.relaxed >= 10
 
 
 def test_a_seated_part_is_booked_at_its_goal_unless_the_joint_corrected_the_goal():

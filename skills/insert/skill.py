@@ -45,6 +45,8 @@ log = logging.getLogger(__name__)
 
 #: m: the fingers count as open within this of the commanded opening
 RELEASE_SLACK = 0.01
+#: (s) how long the arm yields to the contact when the fingers did not open (see _release)
+RELAX_S = 0.5
 #: m beyond the joint's clearance: a seated part this far from its goal was put there by the
 #: joint's walls, not by the goal (the grasp's own error is about 0.5 mm median, 1.2 mm p90)
 SEAT_DISAGREEMENT = 0.002
@@ -292,12 +294,15 @@ class InsertSkill:
         g = be.workcell.gripper if hasattr(be, "workcell") else None
         target = g.max_width if g else 0.08
         be.gripper_command(target, g.grasp_force if g else 30.0)
-        for k in range(int(round(1.0 / be.control_dt))):
-            yield
-            if k >= int(round(0.4 / be.control_dt)) and be.gripper_width() > target - RELEASE_SLACK:
-                break
-        if be.gripper_width() < target - RELEASE_SLACK:
-            return False
+        if not (yield from self._wait_open(be, target, 1.0, min_s=0.4)):
+            # A finger pinned between the part and the arm's own push (measured on the FMB
+            # arch: fingers pried from 39 to 49 mm by a 35 N side load in the hole stayed there
+            # when opened, then came free, and the arch dropped home, once the arm stopped
+            # pushing): let the arm yield to the contact, then wait for the fingers again
+            log.info("INSERT %s: the fingers stay at %.1f mm; relaxing the arm", params.part,
+                     be.gripper_width() * 1e3)
+            if not (yield from self._wait_open(be, target, RELAX_S, relax=True)):
+                return False
         ctx.world.state.held = None
         start = be.ee_pose()
         q = be.joint_positions()
@@ -311,6 +316,19 @@ class InsertSkill:
             be.command_joint_positions(q)
             yield
         return True
+
+    @staticmethod
+    def _wait_open(be, target: float, seconds: float, min_s: float = 0.0, relax: bool = False):
+        """Wait up to ``seconds`` (at least ``min_s``) for the fingers to open to ``target``;
+        returns whether they did. ``relax``: command the arm's measured joints every step, so
+        that it yields to whatever pushes it instead of holding its last target."""
+        for k in range(int(round(seconds / be.control_dt))):
+            if relax:
+                be.command_joint_positions(be.joint_positions())
+            yield
+            if k >= int(round(min_s / be.control_dt)) and be.gripper_width() > target - RELEASE_SLACK:
+                return True
+        return be.gripper_width() > target - RELEASE_SLACK
 
     def _frames(self, ctx: SkillContext, params: InsertParams) -> InsertFrames:
         """The insertion's frames from what the robot knows: the estimated goal and, when the
