@@ -65,6 +65,9 @@ MAX_OCCLUSION = 0.05
 #: tilted, beside it, or a joint's depth above it.
 CONTRADICTION = (0.006, 0.018, math.radians(10.0))
 ROBOT_BODY = "robot"
+#: (m) how far beyond the open fingers a part may still be in the hand (finger length, the
+#: part sticking out of the grasp)
+HAND_REACH = 0.05
 
 
 class PoseSource(str, enum.Enum):
@@ -259,7 +262,7 @@ class PerceptionWorld:
         if e.pose is None or e.name == self.state.held or (
                 last is not None and last.source is PoseSource.ASSEMBLED):
             return e
-        others = list(self._fixed_boxes)
+        others = list(self._fixed_boxes) + [self._hand_box()]
         for n in self._task.movable_parts:
             if n == e.name:
                 continue
@@ -274,6 +277,15 @@ class PerceptionWorld:
         log.info("perception: %s estimated %.1f mm %s the table top; moved onto it", e.name,
                  abs(dz) * 1e3, "into" if dz > 0 else "above, with nothing under it,")
         return replace(e, pose=pose, support_dz_m=dz)
+
+    def _hand_box(self) -> Box:
+        """The gripper's reach around the TCP: a part there may hang in the fingers (GRASP
+        looks at a part it has lifted before booking it held; measured: lowered "onto the table"
+        from 77 mm up, it was judged left behind, 13 times in a row on one Stool trial)."""
+        w = self._task.workcell.gripper.max_width
+        half = np.array([w / 2 + HAND_REACH, w / 2 + HAND_REACH, HAND_REACH])
+        c = self._backend.ee_pose().p
+        return Box(c - half, c + half)
 
     def _check_assembled(self, name: str, e: PoseEstimate, hidden: float, good: bool) -> None:
         b = self._beliefs[name]

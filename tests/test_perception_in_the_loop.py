@@ -420,8 +420,8 @@ def test_a_seated_part_is_booked_at_its_goal_unless_the_joint_corrected_the_goal
 @pytest.mark.sim
 def test_the_world_sets_a_floating_estimate_of_a_free_part_onto_the_table():
     """A leg estimated 20 mm above the table with nothing under it rests on the table
-    (perception.support); the fixed parts and the other parts' beliefs are what it could rest
-    on."""
+    (perception.support); the fixed parts, the other parts' beliefs and the hand are what it
+    could rest on, or hang from."""
     from perception.support import lowest_point_z
     from perception.world import PerceptionWorld
 
@@ -440,6 +440,27 @@ def test_the_world_sets_a_floating_estimate_of_a_free_part_onto_the_table():
         world.estimator.estimate = floating
         world.refresh(["leg_1"])
         pts = world.estimator.models["leg_1"].points
-        assert lowest_point_z(world.part_pose("leg_1"), pts) == pytest.approx(0.0, abs=1e-9)
+        rest = world.part_pose("leg_1")
+        assert lowest_point_z(rest, pts) == pytest.approx(0.0, abs=1e-9)
+
+        # the hand over it: the part may hang in the fingers (GRASP looks at a part it has
+        # lifted before booking it held), so the camera's pose stands
+        over = Pose((float(rest.p[0]), float(rest.p[1]), float(rest.p[2]) + 0.12), (1, 0, 0, 0))
+        world._backend = _HandAt(scene.backend, over)
+        world.refresh(["leg_1"])
+        assert lowest_point_z(world.part_pose("leg_1"), pts) == pytest.approx(0.02, abs=3e-3)
     finally:
         scene.close()
+
+
+class _HandAt:
+    """A backend whose TCP reads ``pose`` (everything else as ``inner``)."""
+
+    def __init__(self, inner, pose):
+        self._inner, self._pose = inner, pose
+
+    def ee_pose(self):
+        return self._pose
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
