@@ -127,6 +127,9 @@ class PhysicsConfig:
     gravity: float
     #: resting parts are static until a mover comes near (arch_bt/backends/resting.py)
     freeze_resting_parts: bool = True
+    #: substeps of a control step in free motion (arch_bt/backends/stepping.py); 0: always
+    #: ``substeps``
+    free_substeps: int = 0
 
     @property
     def control_dt(self) -> float:
@@ -276,15 +279,22 @@ def load_workcell(path: str | Path, issues: Issues | None = None) -> WorkcellCon
     physics = None
     if ph is not None:
         ph.check_keys(required=["control_hz", "substeps", "solver_iterations", "collision_margin",
-                                "gravity"], optional=["freeze_resting_parts"])
+                                "gravity"], optional=["freeze_resting_parts", "free_substeps"])
         vals = dict(control_hz=ph.number("control_hz", lo=1.0, hi=10000.0),
                     substeps=ph.number("substeps", lo=1, hi=100, integer=True),
                     solver_iterations=ph.number("solver_iterations", lo=1, hi=1000, integer=True),
                     collision_margin=ph.number("collision_margin", lo=0.0, hi=0.01),
                     gravity=ph.number("gravity", lo=-100.0, hi=0.0))
         freeze = ph.boolean("freeze_resting_parts", default=True)
-        physics = (PhysicsConfig(**vals, freeze_resting_parts=bool(freeze))
-                   if all(v is not None for v in vals.values()) else None)
+        free = ph.number("free_substeps", lo=1, hi=100, integer=True, default=0)
+        if (free and vals["substeps"] is not None and (free > vals["substeps"]
+                                                        or vals["substeps"] % free)):
+            ph.error("free_substeps", f"{free} must divide substeps "
+                     f"({vals['substeps']}): the coarse step is a whole number of fine ones")
+            free = None
+        physics = (PhysicsConfig(**vals, freeze_resting_parts=bool(freeze),
+                                 free_substeps=int(free))
+                   if all(v is not None for v in vals.values()) and free is not None else None)
 
     parts = (robot, gripper, ft, table, region, receptacle, fixture, camera, physics)
     if own:

@@ -78,16 +78,18 @@ def test_the_transfer_ends_above_the_hole_and_descends_along_g_axis(backend):
 
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect, measured: choose_goal checks an IK answer of its own for the pre-insert pose, "
-    "on another branch of the redundant arm than the one the transfer and descent take; from this "
-    "start joint 7 arrives 0.10 rad from its limit (Stool trial 1: no_ik twice on foot_3, "
-    "recovered). Checking the transfer's configurations instead fixed this case (0.72 rad) but "
-    "made INSERT's precondition fail with no_ik in 4 of 20 Stool trials (SR 100 -> 80 %): reverted"))
 def test_the_arm_arrives_at_the_insertion_with_the_wrist_clear_of_its_limits(backend):
     """The goal yaw must be chosen on the configurations the attempt goes through: from this
     start (Stool trial 1's, foot_3 turned 1 rad in the hand) the arm must arrive at the
-    insertion with every joint CLEAR_OF_LIMITS from its limits."""
+    insertion with every joint CLEAR_OF_LIMITS from its limits.
+
+    History: a strict xfail until the free-motion physics step (arch_bt/backends/stepping.py):
+    choose_goal checks an IK answer of its own for the pre-insert pose, which may lie on another
+    branch of the redundant arm than the one the transfer and descent take, and from this start
+    joint 7 arrived 0.10 rad from its limit. With the transfer at the coarse step the arm
+    arrives on another branch (joint 7: 0.30 rad from its limit, joint 4: 0.64). The mismatch
+    itself is untouched and still possible from other starts (checking the transfer's configurations instead made INSERT's precondition fail
+    with no_ik in 4 of 20 Stool trials, so it was reverted)."""
     task = restrict_task(load_task(REPO / "tasks" / "stool.yaml"), ["leg_3", "foot_3"])
     for name in task.fixed_parts:
         backend.add_part(name, task.geometry(name), task.fixed_pose(name), fixed=True)

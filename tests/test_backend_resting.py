@@ -104,3 +104,55 @@ def test_every_part_of_a_settled_stool_scene_rests_and_the_arm_moving_away_wakes
         assert all(be.is_resting(n) for n in task.movable_parts)
     finally:
         scene.close()
+
+
+def _closest(backend, name, within):
+    import pybullet as p
+
+    return p.getClosestPoints(backend.robot_uid, backend.body_uid(name), within,
+                              physicsClientId=backend.client_id)
+
+
+def test_a_frozen_part_is_woken_before_any_robot_geometry_is_within_the_wake_distance(backend):
+    """The wake test is the true distance (boxes only pre-filter): at every control step at
+    which the hand's geometry is within half the margin of the part, the part is dynamic."""
+    from arch_bt.backends.resting import RestConfig
+
+    margin = RestConfig().margin
+    backend.add_part("peg", box_part([0.015, 0.015, 0.05]), Pose((0.5, -0.3, 0.0502)))
+    _rest(backend, "peg", 150)
+    move_linear(backend, Pose((0.38, -0.3, 0.06), DOWN), speed=0.2)
+    assert backend.is_resting("peg") and not _closest(backend, "peg", margin)
+    q = backend.joint_positions()
+    woke_at = None
+    for k in range(50):  # sideways towards the part, 2 mm per control step
+        target = Pose((0.38 + 0.002 * k, -0.3, 0.06), DOWN)
+        q = backend.solve_ik(target, seed=q)
+        backend.command_joint_positions(q)
+        backend.step()
+        if _closest(backend, "peg", margin / 2):
+            assert not backend.is_resting("peg"), f"frozen with the hand within {margin / 2} m"
+        if woke_at is None and not backend.is_resting("peg"):
+            woke_at = k
+    assert woke_at is not None
+
+
+def test_the_hand_beyond_the_wake_distance_leaves_a_frozen_part_frozen(backend):
+    """The hand's bounding boxes overlap the part's box grown by the margin while its geometry
+    stays 5 cm away (measured: the boxes alone woke parts that never moved)."""
+    import numpy as np
+    import pybullet as p
+
+    from arch_bt.backends.resting import RestConfig
+
+    margin = RestConfig().margin
+    backend.add_part("peg", box_part([0.015, 0.015, 0.05]), Pose((0.5, -0.3, 0.0502)))
+    _rest(backend, "peg", 150)
+    move_linear(backend, Pose((0.42, -0.3, 0.08), DOWN), speed=0.2)
+    backend.step(20)
+    lo, hi = p.getAABB(backend.body_uid("peg"), -1, physicsClientId=backend.client_id)
+    near = p.getOverlappingObjects(np.subtract(lo, margin).tolist(), np.add(hi, margin).tolist(),
+                                   physicsClientId=backend.client_id)
+    assert any(uid == backend.robot_uid for uid, _ in near)  # the boxes say "near"
+    assert not _closest(backend, "peg", margin)  # the geometry does not
+    assert backend.is_resting("peg")

@@ -30,6 +30,7 @@ import pybullet_data
 
 from arch_bt.backend import CameraImage, Contact
 from arch_bt.backends.resting import RestingParts
+from arch_bt.backends.stepping import AdaptiveSubsteps
 from arch_bt.errors import BackendError
 from arch_bt.geometry import Pose
 from arch_bt.workcell import WorkcellConfig
@@ -64,6 +65,9 @@ def _resolve_urdf(spec: str, base_dir: Path | None) -> str:
     return str(path)
 
 
+#: PyBullet's default motor position gain (POSITION_CONTROL), at the fine physics step
+POSITION_GAIN = 0.1
+
 class PyBulletBackend:
     """A workcell in PyBullet: robot, table, fixed receptacles and free parts."""
 
@@ -86,6 +90,10 @@ class PyBulletBackend:
         self._build_table()
         self._build_robot()
         self._resting = RestingParts(self._cid, self.robot_uid) if ph.freeze_resting_parts else None
+        self._stepping = (AdaptiveSubsteps(self._cid, self.robot_uid, self._fingers,
+                                           self._hand_links, ph.substeps, ph.free_substeps)
+                          if 0 < ph.free_substeps < ph.substeps else None)
+        self._substeps_now = ph.substeps
         self._wrench_filtered = np.zeros(6)
         self._wrench_bias = np.zeros(6)
         self.reset_robot()
@@ -130,6 +138,9 @@ class PyBulletBackend:
 
         self._arm = [joint(n) for n in r.arm_joints]
         self._fingers = [joint(n) for n in self.workcell.gripper.finger_joints]
+        # the hand: the fingers' parent link(s)
+        self._hand_links = sorted({p.getJointInfo(uid, f, physicsClientId=self._cid)[16]
+                                   for f in self._fingers} - {-1})
         self._ft_joint = joint(self.workcell.ft_sensor.joint)
         if r.ee_link not in link_by_name:
             raise BackendError(f"{self.workcell.file}: ee_link {r.ee_link!r} not in {urdf}")
@@ -232,11 +243,11 @@ class PyBulletBackend:
         return self._steps
 
     def step(self, n: int = 1) -> None:
-        sub = self.workcell.physics.substeps
         rest = self._resting
         for _ in range(n):
             if rest is not None:
                 rest.before_step()
+            sub = self._choose_substeps()
             self._apply_commands()
             acc = np.zeros(6)
             for _ in range(sub):
@@ -248,6 +259,26 @@ class PyBulletBackend:
             self._steps += 1
             if rest is not None:
                 rest.after_step()
+
+    def _choose_substeps(self) -> int:
+        """The fine substeps, or the coarse ones in free motion (arch_bt/backends/stepping.py;
+        never while an external force acts)."""
+        ph = self.workcell.physics
+        sub = ph.substeps
+        if self._stepping is not None:
+            sub = self._stepping.choose(force_fine=bool(self._forces))
+        if sub != self._substeps_now:
+            p.setPhysicsEngineParameter(fixedTimeStep=self.control_dt / sub,
+                                        physicsClientId=self._cid)
+            self._substeps_now = sub
+        return sub
+
+    @property
+    def stepping_stats(self) -> dict[str, int]:
+        """Control steps run at the coarse and at the fine physics step so far."""
+        if self._stepping is None:
+            return {"coarse": 0, "fine": self._steps}
+        return {"coarse": self._stepping.stats.coarse, "fine": self._stepping.stats.fine}
 
     def _wake(self, uid: int) -> None:
         if self._resting is not None:
@@ -279,16 +310,29 @@ class PyBulletBackend:
             item[2] -= 1
         self._forces = [f for f in self._forces if f[2] > 0]
 
+    def _position_gain(self) -> float:
+        """The motors' position gain at the current physics step: PyBullet's default at the
+        fine step; at the coarse step the gain that corrects the same share of a position
+        error per control step, 1 - (1 - kp)^(fine / coarse) (measured: the held-part tracking
+        error of a straight-line move then matches the fine step's to 0.05 mm; with the fine
+        step's gain it was 1.5x larger)."""
+        ph = self.workcell.physics
+        if self._substeps_now == ph.substeps:
+            return POSITION_GAIN
+        return 1.0 - (1.0 - POSITION_GAIN) ** (ph.substeps / self._substeps_now)
+
     def _apply_commands(self) -> None:
         r = self.workcell.robot
+        kp = self._position_gain()
         p.setJointMotorControlArray(
             self.robot_uid, self._arm, p.POSITION_CONTROL, targetPositions=self._q_cmd.tolist(),
-            forces=list(r.torque_limits), physicsClientId=self._cid,
+            forces=list(r.torque_limits), positionGains=[kp] * len(self._arm),
+            physicsClientId=self._cid,
         )
         half, force = self._finger_cmd
         p.setJointMotorControlArray(
             self.robot_uid, self._fingers, p.POSITION_CONTROL, targetPositions=[half, half],
-            forces=[force, force], physicsClientId=self._cid,
+            forces=[force, force], positionGains=[kp, kp], physicsClientId=self._cid,
         )
 
     # ------------------------------------------------------------------ arm
@@ -391,6 +435,7 @@ class PyBulletBackend:
         lo, hi = np.array(r.joint_lower), np.array(r.joint_upper)
         result = None
         err_before = np.inf
+        dt = dr = np.inf
         try:
             for _ in range(iterations):
                 self._set_arm(q)
@@ -400,7 +445,7 @@ class PyBulletBackend:
                 )
                 q = np.array(sol)[self._arm_in_movable]
                 self._set_arm(q)
-                dt, dr = self.ee_pose().distance_to(pose)
+                dt, dr = self.ee_pose().distance_to(pose)  # the arm is at q from here on
                 if dt < tol_pos and dr < tol_rot:
                     break
                 # over 100x the tolerance away and a repeat gains under 1 %: the target is out of
@@ -412,8 +457,9 @@ class PyBulletBackend:
                 if err > 100.0 and err > 0.99 * err_before:
                     break
                 err_before = err
-            self._set_arm(q)
-            dt, dr = self.ee_pose().distance_to(pose)
+            if iterations < 1:
+                self._set_arm(q)
+                dt, dr = self.ee_pose().distance_to(pose)
             if dt < tol_pos and dr < tol_rot and np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6):
                 result = np.clip(q, lo, hi)
         finally:

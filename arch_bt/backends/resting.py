@@ -7,11 +7,14 @@ between a resting compound part and the table runs every physics step whether th
 not.
 
 What: a part that has been still (below ``lin_speed`` and ``ang_speed``) for ``still_steps``
-control steps, and touches nothing that moves, is *frozen*: its mass is set to 0, so Bullet treats
-it as static. Before every control step, a frozen part whose bounding box, grown by ``margin``,
-overlaps the robot or a part that is not frozen is *woken*: its mass and inertia come back and it
-is dynamic again, before the moving body can reach it (the hand moves at most ~1 cm per control
-step; the margin is 3 cm). A *mover* is the robot, or a part that is moving (faster than the
+control steps, with no mover near (as below), is *frozen*: its mass is set to 0, so Bullet treats
+it as static. Before every control step, a frozen part with a mover's geometry within ``margin``
+of its own (the true distance, ``getClosestPoints``, asked only of movers whose bounding boxes
+overlap the part's grown by ``margin``) is *woken*: its mass and inertia come back and it is
+dynamic again, before the moving body can reach it (the hand moves at most ~1 cm per control
+step; the margin is 3 cm). The boxes alone were a coarse test: a robot link's box is far larger
+than the link, and measured on the Stool, 64 % of the time parts were awake belonged to parts
+that never moved. A *mover* is the robot, or a part that is moving (faster than the
 thresholds): two awake parts at rest side by side must not keep each other awake. Forces applied to a part, set-up placements and state restores wake it
 first.
 
@@ -35,7 +38,7 @@ log = logging.getLogger(__name__)
 class RestConfig:
     lin_speed: float = 0.002  # m/s: slower than this counts as still
     ang_speed: float = 0.02  # rad/s
-    still_steps: int = 25  # control steps (0.2 s at 125 Hz) still before freezing
+    still_steps: int = 5  # control steps (40 ms at 125 Hz) still before freezing
     margin: float = 0.03  # m added around a frozen part's box when looking for movers
 
     def __post_init__(self) -> None:
@@ -75,17 +78,26 @@ class RestingParts:
         """Wake every frozen part a mover is near (call before the physics substeps)."""
         if not self._frozen:
             return
-        m = self.config.margin
-        movers = {self.robot_uid} | self._moving
         for uid in list(self._frozen):
-            lo, hi = p.getAABB(uid, -1, physicsClientId=self.cid)
-            near = p.getOverlappingObjects(np.subtract(lo, m).tolist(), np.add(hi, m).tolist(),
-                                           physicsClientId=self.cid) or ()
-            if any(other in movers for other, _ in near if other != uid):
+            if self._mover_near(uid):
                 self.wake(uid)
 
+    def _mover_near(self, uid: int) -> bool:
+        """Whether a mover's geometry is within the margin of part ``uid``: the true distance,
+        asked only of movers whose bounding boxes overlap the part's grown by the margin."""
+        m = self.config.margin
+        movers = {self.robot_uid} | self._moving
+        lo, hi = p.getAABB(uid, -1, physicsClientId=self.cid)
+        near = p.getOverlappingObjects(np.subtract(lo, m).tolist(), np.add(hi, m).tolist(),
+                                       physicsClientId=self.cid) or ()
+        candidates = {other for other, _ in near if other != uid and other in movers}
+        return any(p.getClosestPoints(uid, other, m, physicsClientId=self.cid)
+                   for other in candidates)
+
     def after_step(self) -> None:
-        """Count still steps; freeze parts that have rested long enough, away from movers."""
+        """Count still steps; freeze parts that have rested long enough with no mover near (the
+        wake test: a part a mover is near stays dynamic, instead of freezing and waking by
+        turns)."""
         c = self.config
         self._moving = set()
         for uid in self._parts:
@@ -100,15 +112,8 @@ class RestingParts:
         for uid in self._parts:
             if uid in self._frozen:
                 continue
-            if self._still[uid] >= c.still_steps and not self._touches_mover(uid):
+            if self._still[uid] >= c.still_steps and not self._mover_near(uid):
                 self._freeze(uid)
-
-    def _touches_mover(self, uid: int) -> bool:
-        for c in p.getContactPoints(bodyA=uid, physicsClientId=self.cid):
-            other = c[2]
-            if other == self.robot_uid or other in self._moving:
-                return True
-        return False
 
     # ------------------------------------------------------------------ transitions
     def _freeze(self, uid: int) -> None:

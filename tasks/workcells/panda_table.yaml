@@ -56,6 +56,7 @@ camera:
 physics:
   control_hz: 125
   substeps: 8                       # 1 kHz physics: keeps 1.5 mm-clearance insertion stable
+  free_substeps: 4                  # 2 ms in free motion only (arch_bt/backends/stepping.py)
   solver_iterations: 50
   collision_margin: 0.0001          # PyBullet's default margin wrongly blocks tight pegs
   gravity: -9.81
