@@ -4,7 +4,8 @@
         --workers 1 2 --out results/suite_speed.json [--trials N]
 
 Each (suite, workers) pair runs in a fresh output folder; the JSON records the wall time of the
-whole suite, the mean per-trial sim/wall ratio, SR and SPL, and the machine.
+whole suite, the mean per-trial sim/wall ratio, SR and SPL, the share of control steps run at
+the coarse free-motion physics step (arch_bt/backends/stepping.py), and the machine.
 """
 
 from __future__ import annotations
@@ -58,13 +59,22 @@ def main() -> None:
                    "sim_s_total": sum(r.sim_s for r in recs),
                    "sim_over_wall_per_worker": s["real_time_factor"],
                    "sim_over_wall_suite": sum(r.sim_s for r in recs) / wall,
-                   "sr": s["sr"], "spl": s["spl"], "errors": s["errors"]}
+                   "sr": s["sr"], "spl": s["spl"], "errors": s["errors"],
+                   "coarse_step_share": _coarse_share(recs)}
             rows.append(row)
             log.info("%s x%d workers: %d trials in %.0f s, sim/wall %.1f per worker, SR %.0f %%",
                      suite.name, w, len(recs), wall, row["sim_over_wall_per_worker"],
                      100 * row["sr"])
             write(args.out, rows)  # after every run: a partial benchmark still leaves numbers
     log.info("wrote %s", args.out)
+
+
+def _coarse_share(recs) -> float | None:
+    """Share of all control steps run at the coarse (free-motion) physics step."""
+    steps = [(r.extra or {}).get("physics_steps") or {} for r in recs]
+    coarse = sum(s.get("coarse", 0) for s in steps)
+    total = coarse + sum(s.get("fine", 0) for s in steps)
+    return coarse / total if total else None
 
 
 def write(path: Path, rows: list[dict]) -> None:

@@ -190,6 +190,9 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
                    "truly_assembled": sorted(truly),
                    "faults": backend.log.events + world.log.events,
                    "orientations": {n: p.orientation for n, p in scene.placements.items()},
+                   # control steps at the coarse (free motion) and the fine physics step,
+                   # the scene's settling at set-up included
+                   "physics_steps": dict(getattr(be, "stepping_stats", {})),
                    **extra_demo},
         )
     finally:
