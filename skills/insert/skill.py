@@ -171,7 +171,7 @@ class InsertSkill:
         return out
 
     def postconditions(self, ctx: SkillContext, params: InsertParams) -> list[Violation]:
-        err = self._true_error(ctx, params.part)
+        err = self._believed_error(ctx, params.part)
         tol = success_tolerances(ctx.task.part(params.part).tolerances, ctx.world)
         if params.part not in ctx.world.state.done or not err.within(tol):
             return [Violation("not_inserted", f"{params.part}: {err.remaining * 1e3:.1f} mm short, "
@@ -219,7 +219,7 @@ class InsertSkill:
                     return SkillResult.failure("slip", f"INSERT {params.part}: the fingers closed from "
                                                f"{grasp_width * 1e3:.1f} to {be.gripper_width() * 1e3:.1f} mm",
                                                steps=k)
-                err = self._true_error(ctx, params.part)
+                err = self._believed_error(ctx, params.part)
                 if err.within(tol):
                     ctl.hold()
                     ctx.world.state.mark_done(params.part)
@@ -250,7 +250,7 @@ class InsertSkill:
                         # trials); with perception the camera only checks that the part did
                         # not spring off (below).
                         ctx.world.refresh([params.part])
-                        after = self._true_error(ctx, params.part)
+                        after = self._believed_error(ctx, params.part)
                         if not after.within(tol):
                             ctx.world.state.mark_undone(params.part)
                             return SkillResult.failure(
@@ -280,7 +280,7 @@ class InsertSkill:
                                                       frames.goal.rotation.T @ w[3:]])):
                     return SkillResult.failure("no_ik", f"INSERT {params.part}: no IK for the next step", steps=k)
                 yield
-            err = self._true_error(ctx, params.part)
+            err = self._believed_error(ctx, params.part)
             return SkillResult.failure("timeout", f"INSERT {params.part}: not home after {params.timeout_s:.1f} s "
                                        f"({err.remaining * 1e3:.1f} mm short, {err.lateral * 1e3:.1f} mm off)",
                                        peak_force=peak, remaining=err.remaining, lateral=err.lateral)
@@ -375,7 +375,7 @@ class InsertSkill:
         p = here.p - max(0.0, float(err.remaining)) * axis
         return Pose(tuple(p.tolist()), here.orientation)
 
-    def _true_error(self, ctx: SkillContext, part: str):
+    def _believed_error(self, ctx: SkillContext, part: str):
         """Error of the part (world model's estimate) from the goal carried by the receptacle's
         pose in the world model (ground truth with GroundTruthWorld)."""
         goal = estimated_goal(ctx, part)
