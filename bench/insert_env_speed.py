@@ -7,6 +7,7 @@ acting (the residual zero, as at the start of training), and where the time goes
 The split times one environment step's phases by wrapping the environment's own calls (the
 physics step, the controller's IK servo, the observation and the reward's pose reads); the
 wrapping adds a few microseconds a call; the phase totals include the resets' own physics.
+``substep_ms``: one physics substep with the part in the air and with it in the hole.
 """
 
 from __future__ import annotations
@@ -75,6 +76,42 @@ def run(episodes: int, seed: int, part: str, task: str) -> dict:
             "outcomes": dict(outcomes)}
 
 
+def substep_cost(seed: int, part: str, task: str, n: int = 400) -> dict:
+    """Milliseconds of one physics substep (``stepSimulation``) with the part held in the air
+    above the hole and with it inside the hole (the base controller pushes it in), timed on
+    snapshots of the same episode (the state is restored after each timing)."""
+    import pybullet as p
+
+    env = InsertEnv(InsertEnvConfig(task=task, part=part))
+    be = env.backend
+    depth = env.task.part(part).goal.depth
+
+    def timed() -> float:
+        s = be.save_state()
+        t = time.perf_counter()
+        for _ in range(n):
+            p.stepSimulation(physicsClientId=be.client_id)
+        dt = (time.perf_counter() - t) / n * 1e3
+        be.restore_state(s)
+        return dt
+
+    try:
+        env.reset(seed=seed)
+        free = timed()
+        zero = np.zeros(env.action_space.shape)
+        inside = None
+        for _ in range(env.max_policy_steps):
+            _, _, term, trunc, info = env.step(zero)
+            if info["remaining"] < depth - 0.005:  # 5 mm into the hole
+                inside = timed()
+                break
+            if term or trunc:
+                break
+    finally:
+        env.close()
+    return {"free_ms": free, "in_hole_ms": inside}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=20)
@@ -85,6 +122,7 @@ def main() -> None:
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     row = run(args.episodes, args.seed, args.part, args.task)
+    row["substep_ms"] = substep_cost(args.seed, args.part, args.task)
     log.info("%d episodes, %d env steps: %.0f env steps/s, %.1f resets/s", row["episodes"],
              row["env_steps"], row["env_steps_per_s"], row["resets_per_s"])
     args.out.parent.mkdir(parents=True, exist_ok=True)
