@@ -336,21 +336,21 @@ def test_a_clear_but_poor_estimate_replaces_a_guess_not_a_good_estimate():
 
 def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
     """The fingers stay closed on the part when opened (measured: an FMB arch rose with the
-    hand and fell off on the way home while booked home): the release lets the arm yield to
-    the contact and tries again; a finger pinned by the arm's push comes free then, one truly
-    stuck does not, and the release reports it, keeps the part booked as held and does not
-    retreat."""
+    hand and fell off on the way home while booked home; pinned fingers came free once the arm
+    rose): the release raises the open hand by a few millimetres and stops as soon as the
+    fingers open; fingers truly stuck stay so, and the release reports it, keeps the part
+    booked as held and does not retreat."""
     from types import SimpleNamespace
 
-    from skills.insert.skill import InsertParams, InsertSkill
+    from skills.insert.skill import FREE_RISE, InsertParams, InsertSkill
 
     class Stuck:
         control_dt = 0.008
         workcell = SimpleNamespace(gripper=SimpleNamespace(max_width=0.08, grasp_force=30.0))
 
-        def __init__(self, opens: str):  # "at once", "once relaxed", "never"
-            self.opens, self.width, self.retreated, self.relaxed = opens, 0.043, False, 0
-            self.cmd = self.width
+        def __init__(self, opens: str):  # "at once", "risen 1 mm", "never"
+            self.opens, self.width, self.cmd = opens, 0.043, 0.043
+            self.z, self.highest = 0.2, 0.2
 
         def gripper_command(self, width, force):
             self.cmd = width
@@ -358,23 +358,23 @@ def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
                 self.width = width
 
         def gripper_width(self):
-            if self.opens == "once relaxed" and self.relaxed >= 10:
+            if self.opens == "risen 1 mm" and self.z > 0.201 - 1e-9:
                 self.width = self.cmd
             return self.width
 
         def ee_pose(self):
-            return Pose((0.5, 0.0, 0.2))
+            return Pose((0.5, 0.0, self.z))
 
         def joint_positions(self):
             return np.zeros(7)
 
-        def solve_ik(self, *a, **k):
-            self.retreated = True
+        def solve_ik(self, target, *a, **k):
+            self._target = target.position[2]
             return np.zeros(7)
 
         def command_joint_positions(self, q):
-            if not self.retreated:
-                self.relaxed += 1
+            self.z = self._target
+            self.highest = max(self.highest, self.z)
 
     def release(be):
         ctx = SimpleNamespace(backend=be, world=fake_context().world)
@@ -388,11 +388,13 @@ def test_insert_does_not_walk_away_with_a_part_its_fingers_did_not_release():
             return stop.value, ctx.world.state.held
 
     stuck = Stuck("never")
-    assert release(stuck) == (False, "leg_1") and not stuck.retreated and stuck.relaxed > 0
+    assert release(stuck) == (False, "leg_1")
+    assert stuck.highest == pytest.approx(0.2 + FREE_RISE)  # a few mm, no retreat
     free = Stuck("at once")
-    assert release(free) == (True, None) and free.retreated and free.relaxed == 0
-    pinned = Stuck("once relaxed")
-    assert release(pinned) == (True, None) and pinned.retreated and pinned.relaxed >= 10
+    assert release(free) == (True, None) and free.highest == pytest.approx(0.25)  # the retreat
+    pinned = Stuck("risen 1 mm")
+    # rose until free (1 mm), then the usual retreat from there
+    assert release(pinned) == (True, None) and pinned.highest == pytest.approx(0.251, abs=2e-4)
 
 
 def test_a_seated_part_is_booked_at_its_goal_unless_the_joint_corrected_the_goal():

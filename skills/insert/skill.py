@@ -45,8 +45,9 @@ log = logging.getLogger(__name__)
 
 #: m: the fingers count as open within this of the commanded opening
 RELEASE_SLACK = 0.01
-#: (s) how long the arm yields to the contact when the fingers did not open (see _release)
-RELAX_S = 0.5
+#: (m, m/s) how far and how fast the hand rises to free fingers that did not open (_release)
+FREE_RISE = 0.004
+FREE_SPEED = 0.005
 #: m beyond the joint's clearance: a seated part this far from its goal was put there by the
 #: joint's walls, not by the goal (the grasp's own error is about 0.5 mm median, 1.2 mm p90)
 SEAT_DISAGREEMENT = 0.002
@@ -295,13 +296,16 @@ class InsertSkill:
         target = g.max_width if g else 0.08
         be.gripper_command(target, g.grasp_force if g else 30.0)
         if not (yield from self._wait_open(be, target, 1.0, min_s=0.4)):
-            # A finger pinned between the part and the arm's own push (measured on the FMB
-            # arch: fingers pried from 39 to 49 mm by a 35 N side load in the hole stayed there
-            # when opened, then came free, and the arch dropped home, once the arm stopped
-            # pushing): let the arm yield to the contact, then wait for the fingers again
-            log.info("INSERT %s: the fingers stay at %.1f mm; relaxing the arm", params.part,
+            # Fingers pinned (measured on the FMB arch, 4 of 20 trials: pried from 39 to
+            # 48-59 mm in the hole, they stayed there when opened, the hand pressing 36 N
+            # sideways; letting the arm yield to the contact, or moving the hand 4 mm with the
+            # side load, did not free them; they opened, and the arch dropped home, as the arm
+            # rose): rise slowly, a few millimetres at most, with the hand open, and stop as
+            # soon as the fingers are free (3 of those 4 trials then succeed). Fingers still
+            # closed after that hold the part: it is not released
+            log.info("INSERT %s: the fingers stay at %.1f mm; rising to free them", params.part,
                      be.gripper_width() * 1e3)
-            if not (yield from self._wait_open(be, target, RELAX_S, relax=True)):
+            if not (yield from self._rise_until_open(be, target)):
                 return False
         ctx.world.state.held = None
         start = be.ee_pose()
@@ -318,17 +322,33 @@ class InsertSkill:
         return True
 
     @staticmethod
-    def _wait_open(be, target: float, seconds: float, min_s: float = 0.0, relax: bool = False):
+    def _wait_open(be, target: float, seconds: float, min_s: float = 0.0):
         """Wait up to ``seconds`` (at least ``min_s``) for the fingers to open to ``target``;
-        returns whether they did. ``relax``: command the arm's measured joints every step, so
-        that it yields to whatever pushes it instead of holding its last target."""
+        returns whether they did."""
         for k in range(int(round(seconds / be.control_dt))):
-            if relax:
-                be.command_joint_positions(be.joint_positions())
             yield
             if k >= int(round(min_s / be.control_dt)) and be.gripper_width() > target - RELEASE_SLACK:
                 return True
         return be.gripper_width() > target - RELEASE_SLACK
+
+    @staticmethod
+    def _rise_until_open(be, target: float):
+        """Raise the hand straight up at FREE_SPEED by at most FREE_RISE while the fingers,
+        commanded open, stay closed; returns whether they opened."""
+        start = be.ee_pose()
+        q = be.joint_positions()
+        n = max(1, int(round(FREE_RISE / FREE_SPEED / be.control_dt)))
+        for i in range(1, n + 1):
+            up = Pose(tuple((start.p + [0.0, 0.0, FREE_RISE * i / n]).tolist()), start.orientation)
+            q_new = be.solve_ik(up, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=1)
+            if q_new is None:
+                break
+            q = q_new
+            be.command_joint_positions(q)
+            yield
+            if be.gripper_width() > target - RELEASE_SLACK:
+                return True
+        return (yield from InsertSkill._wait_open(be, target, 0.2))
 
     def _frames(self, ctx: SkillContext, params: InsertParams) -> InsertFrames:
         """The insertion's frames from what the robot knows: the estimated goal and, when the
