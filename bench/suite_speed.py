@@ -5,7 +5,9 @@
 
 Each (suite, workers) pair runs in a fresh output folder; the JSON records the wall time of the
 whole suite, the mean per-trial sim/wall ratio, SR and SPL, the share of control steps run at
-the coarse free-motion physics step (arch_bt/backends/stepping.py), and the machine.
+the coarse free-motion physics step (arch_bt/backends/stepping.py), whether the runs with more
+workers decided every trial as the first did (record by record, wall times aside), and the
+machine.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 
 from arch_bt.suite.episode import check_suite, run_trial, suite_parts
 from arch_bt.suite.report import build_report
-from arch_bt.suite.runner import machine_info, run_suite
+from arch_bt.suite.runner import machine_info, record_to_json, run_suite
 from arch_bt.suite.spec import load_suite
 
 log = logging.getLogger("bench.suite_speed")
@@ -45,6 +47,7 @@ def main() -> None:
         check_suite(suite)
         if args.trials is not None:
             suite = dataclasses.replace(suite, trials=args.trials)
+        first = None  # the records of this suite's first worker count, to compare the others to
         for w in args.workers:
             with tempfile.TemporaryDirectory(prefix="suite_speed_") as tmp:
                 folder = Path(tmp) if args.keep is None else args.keep / f"{suite.name}_w{w}"
@@ -61,12 +64,30 @@ def main() -> None:
                    "sim_over_wall_suite": sum(r.sim_s for r in recs) / wall,
                    "sr": s["sr"], "spl": s["spl"], "errors": s["errors"],
                    "coarse_step_share": _coarse_share(recs)}
+            if first is None:
+                first = (w, recs)
+            else:
+                row[f"records_identical_to_{first[0]}_workers"] = _same_records(first[1], recs)
             rows.append(row)
             log.info("%s x%d workers: %d trials in %.0f s, sim/wall %.1f per worker, SR %.0f %%",
                      suite.name, w, len(recs), wall, row["sim_over_wall_per_worker"],
                      100 * row["sr"])
             write(args.out, rows)  # after every run: a partial benchmark still leaves numbers
     log.info("wrote %s", args.out)
+
+
+def _decided(rec) -> dict:
+    """A record without what is measured rather than decided (wall time) and the run's own
+    metadata (trace path, fingerprint)."""
+    d = record_to_json(rec)
+    for k in ("wall_s", "trace", "fingerprint"):
+        d.pop(k, None)
+    return d
+
+
+def _same_records(a, b) -> bool:
+    """Whether two runs of a suite decided every trial identically, record by record."""
+    return [_decided(r) for r in a] == [_decided(r) for r in b]
 
 
 def _coarse_share(recs) -> float | None:
