@@ -64,6 +64,14 @@ def test_all_problems_are_reported_together_with_lines(tmp_path):
     assert path.read_text().splitlines()[line_of["gripper.colour"] - 1].strip() == "colour: red"
 
 
+def test_a_free_motion_step_that_is_no_whole_number_of_fine_ones_is_rejected(tmp_path):
+    """The coarse step (arch_bt/backends/stepping.py) is free_substeps of the control period;
+    it must be a whole number of fine substeps."""
+    path = _broken(tmp_path, {"  free_substeps: 4 ": "  free_substeps: 3 "})
+    with pytest.raises(ConfigError, match=r"physics.free_substeps.*3 must divide substeps \(8\)"):
+        load_workcell(path)
+
+
 def test_home_pose_outside_limits_is_rejected(tmp_path):
     path = _broken(tmp_path, {"home: [0.0, -1.0,": "home: [5.0, -1.0,"})
     with pytest.raises(ConfigError, match=r"robot.home.*within the joint limits"):
