@@ -5,7 +5,8 @@ One physics client per instance (``p.DIRECT`` unless a GUI is requested); every 
 (see ``../shared/STACK.md`` notes reproduced in the tests):
 
 * 125 Hz control with 8 substeps (1 kHz physics) and 50 solver iterations keeps 1.5 mm-clearance
-  insertion stable.
+  insertion stable; only in free motion (the grasp the only contact, nothing near the hand) a
+  control step runs ``free_substeps`` coarser substeps (``arch_bt/backends/stepping.py``).
 * Every part and receptacle gets a collision margin of 1e-4 m: the default margin blocks pegs that
   are inside the clearance.
 * The URDF's finger ``<mimic>`` is ignored by PyBullet, so the fingers are coupled with a gear
@@ -67,6 +68,7 @@ def _resolve_urdf(spec: str, base_dir: Path | None) -> str:
 
 #: PyBullet's default motor position gain (POSITION_CONTROL), at the fine physics step
 POSITION_GAIN = 0.1
+
 
 class PyBulletBackend:
     """A workcell in PyBullet: robot, table, fixed receptacles and free parts."""
