@@ -256,8 +256,9 @@ class PerceptionWorld:
 
     def _on_support(self, e: PoseEstimate, frame: dict[str, PoseEstimate]) -> PoseEstimate:
         """A free part's estimate moved onto the table top when it sank into it, or floats
-        with nothing under it (:mod:`perception.support`); the other bodies are the fixed parts
-        and the other parts as this frame estimates them, else as believed."""
+        with nothing under it (:mod:`perception.support`); what it may rest on, or hang from,
+        is the fixed parts, the other parts as this frame estimates them (else as believed) and
+        the hand's reach."""
         last = self._beliefs.get(e.name)
         if e.pose is None or e.name == self.state.held or (
                 last is not None and last.source is PoseSource.ASSEMBLED):
