@@ -205,8 +205,9 @@ class PerceptionWorld:
         self.frames += 1
         now = self._now()
         raw = {n: self.estimator.estimate(obs, n) for n in todo}
+        bodies = self._support_bodies(raw)
         for n in todo:
-            e = self._on_support(raw[n], raw)
+            e = self._on_support(raw[n], bodies)
             last = self._beliefs.get(n)
             # how much of the part the arm hides: where the camera found it, else (nothing
             # found) where it was believed to be. Never the old pose of a part found elsewhere:
@@ -254,24 +255,28 @@ class PerceptionWorld:
             if e.poor:
                 log.warning("perception: %s is a poor estimate (%s)", n, ", ".join(e.reasons))
 
-    def _on_support(self, e: PoseEstimate, frame: dict[str, PoseEstimate]) -> PoseEstimate:
-        """A free part's estimate moved onto the table top when it sank into it, or floats
-        with nothing under it (:mod:`perception.support`); what it may rest on, or hang from,
-        is the fixed parts, the other parts as this frame estimates them (else as believed) and
-        the hand's reach."""
-        last = self._beliefs.get(e.name)
-        if e.pose is None or e.name == self.state.held or (
-                last is not None and last.source is PoseSource.ASSEMBLED):
-            return e
-        others = list(self._fixed_boxes) + [self._hand_box()]
+    def _support_bodies(self, frame: dict[str, PoseEstimate]) -> dict[str, Box]:
+        """Each movable part's box as this frame estimates it (else as believed), once a
+        frame, for :meth:`_on_support`."""
+        out: dict[str, Box] = {}
         for n in self._task.movable_parts:
-            if n == e.name:
-                continue
             f = frame.get(n)
             pose = f.pose if f is not None and f.pose is not None else (
                 self._beliefs[n].pose if n in self._beliefs else None)
             if pose is not None:
-                others.append(Box.of(pose.transform_points(self.estimator.models[n].points)))
+                out[n] = Box.of(pose.transform_points(self.estimator.models[n].points))
+        return out
+
+    def _on_support(self, e: PoseEstimate, bodies: dict[str, Box]) -> PoseEstimate:
+        """A free part's estimate moved onto the table top when it sank into it, or floats
+        with nothing under it (:mod:`perception.support`); what it may rest on, or hang from,
+        is the fixed parts, the hand's reach and the other parts' ``bodies``."""
+        last = self._beliefs.get(e.name)
+        if e.pose is None or e.name == self.state.held or (
+                last is not None and last.source is PoseSource.ASSEMBLED):
+            return e
+        others = list(self._fixed_boxes) + [self._hand_box()] + [
+            b for n, b in bodies.items() if n != e.name]
         pose, dz = onto_table(e.pose, self.estimator.models[e.name].points, others)
         if dz == 0.0:
             return e

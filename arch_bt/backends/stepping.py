@@ -45,8 +45,8 @@ class AdaptiveSubsteps:
 
     def __init__(self, client_id: int, robot_uid: int, finger_links: list[int],
                  hand_links: list[int], fine: int, coarse: int, guard: float = GUARD):
-        if not 1 <= coarse <= fine:
-            raise ValueError(f"coarse substeps {coarse} must be in [1, {fine}]")
+        if not 1 <= coarse < fine:
+            raise ValueError(f"coarse substeps {coarse} must be in [1, {fine})")
         self.cid, self.robot = client_id, robot_uid
         self.hand = tuple(sorted(set(hand_links) | set(finger_links)))
         self.fine, self.coarse, self.guard = int(fine), int(coarse), float(guard)
@@ -55,13 +55,11 @@ class AdaptiveSubsteps:
     def choose(self, force_fine: bool = False) -> int:
         """The substeps of the next control step; ``force_fine``: the fine ones whatever the
         contacts (an external force acts: rule 3)."""
-        n = self.coarse if (not force_fine and self.coarse < self.fine
-                            and self.free_motion()) else self.fine
-        if n == self.coarse and self.coarse < self.fine:
+        if not force_fine and self.free_motion():
             self.stats.coarse += 1
-        else:
-            self.stats.fine += 1
-        return n
+            return self.coarse
+        self.stats.fine += 1
+        return self.fine
 
     def grasped(self) -> tuple[bool, int | None]:
         """(only grasp contacts, the part the fingers touch or None): rule 1."""

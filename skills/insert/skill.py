@@ -45,6 +45,8 @@ log = logging.getLogger(__name__)
 
 #: m: the fingers count as open within this of the commanded opening
 RELEASE_SLACK = 0.01
+#: (m/s) the hand's retreat after a release
+RETREAT_SPEED = 0.1
 #: (m, m/s) how far and how fast the hand rises to free fingers that did not open (_release)
 FREE_RISE = 0.004
 FREE_SPEED = 0.005
@@ -308,17 +310,8 @@ class InsertSkill:
             if not (yield from self._rise_until_open(be, target)):
                 return False
         ctx.world.state.held = None
-        start = be.ee_pose()
-        q = be.joint_positions()
-        n = max(1, int(round(params.retreat / 0.1 / be.control_dt)))  # 0.1 m/s
-        for i in range(1, n + 1):
-            target = Pose(tuple((start.p + [0, 0, params.retreat * i / n]).tolist()), start.orientation)
-            q_new = be.solve_ik(target, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=1)
-            if q_new is None:
-                break  # the part is in and released; a short retreat is not a failure
-            q = q_new
-            be.command_joint_positions(q)
-            yield
+        # the part is in and released; a retreat cut short (no IK) is not a failure
+        yield from self._straight_up(be, params.retreat, RETREAT_SPEED)
         return True
 
     @staticmethod
@@ -335,20 +328,31 @@ class InsertSkill:
     def _rise_until_open(be, target: float):
         """Raise the hand straight up at FREE_SPEED by at most FREE_RISE while the fingers,
         commanded open, stay closed; returns whether they opened."""
+        def opened() -> bool:
+            return be.gripper_width() > target - RELEASE_SLACK
+
+        return ((yield from InsertSkill._straight_up(be, FREE_RISE, FREE_SPEED, opened))
+                or (yield from InsertSkill._wait_open(be, target, 0.2)))
+
+    @staticmethod
+    def _straight_up(be, height: float, speed: float, stop=None):
+        """Raise the hand straight up by ``height`` (m) at ``speed`` (m/s), one IK servo step a
+        control step (a step without IK ends it early); returns True as soon as ``stop()``
+        holds after a step, else False."""
         start = be.ee_pose()
         q = be.joint_positions()
-        n = max(1, int(round(FREE_RISE / FREE_SPEED / be.control_dt)))
+        n = max(1, int(round(height / speed / be.control_dt)))
         for i in range(1, n + 1):
-            up = Pose(tuple((start.p + [0.0, 0.0, FREE_RISE * i / n]).tolist()), start.orientation)
+            up = Pose(tuple((start.p + [0.0, 0.0, height * i / n]).tolist()), start.orientation)
             q_new = be.solve_ik(up, seed=q, tol_pos=2e-3, tol_rot=2e-2, iterations=1)
             if q_new is None:
                 break
             q = q_new
             be.command_joint_positions(q)
             yield
-            if be.gripper_width() > target - RELEASE_SLACK:
+            if stop is not None and stop():
                 return True
-        return (yield from InsertSkill._wait_open(be, target, 0.2))
+        return False
 
     def _frames(self, ctx: SkillContext, params: InsertParams) -> InsertFrames:
         """The insertion's frames from what the robot knows: the estimated goal and, when the
