@@ -116,6 +116,43 @@ TASK_COMMANDS: dict[str, Command] = {
 }
 
 
+# --- cad ---------------------------------------------------------------------------------------
+def _cad_kinds_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plugin", action="append", default=[], metavar="REF",
+                   help="also a plug-in's kinds: a .py file or a module defining cad_kinds() "
+                        "(repeatable)")
+    p.add_argument("--json", action="store_true", help="the schema as JSON")
+
+
+def _cad_kinds(args: argparse.Namespace) -> int:
+    import json
+
+    from arch_bt.cad.registry import installed_library, kinds_schema, plugin_kinds
+
+    lib = installed_library()
+    for ref in args.plugin:
+        lib = lib.extended(plugin_kinds(ref, Path.cwd()), f"plug-in {ref!r}")
+    schema = kinds_schema(lib.kinds)
+    if args.json:
+        print(json.dumps(schema, indent=1))
+        return EXIT_OK
+    for name, k in schema.items():
+        print(f"{name}: {k['doc']}" if k["doc"] else name)
+        for pname, ps in k["params"].items():
+            req = "required" if ps["required"] else f"default {ps['default']!r}"
+            extra = [x for x in (ps["range"] and f"range {ps['range']}",
+                                 ps["choices"] and f"one of {', '.join(map(str, ps['choices']))}",
+                                 ps["doc"]) if x]
+            print(f"  {pname} ({ps['type']}, {req})" + (": " + "; ".join(extra) if extra else ""))
+    return EXIT_OK
+
+
+CAD_COMMANDS: dict[str, Command] = {
+    "kinds": Command("list every CAD kind a task file can name, with its parameters",
+                     _cad_kinds_args, _cad_kinds),
+}
+
+
 # --- tree / trace (the tree engine) ------------------------------------------------------------
 def default_skill_registry():
     """Every shipped primitive: MOVE, GRASP, PLACE, REORIENT and INSERT (skills.library)."""
@@ -438,6 +475,7 @@ def _perceive(args: argparse.Namespace) -> int:
 #: top-level command -> Command; group -> (help, command -> Command)
 COMMANDS: dict[str, Command | tuple[str, dict[str, Command]]] = {
     "task": ("task files", TASK_COMMANDS),
+    "cad": ("CAD part kinds", CAD_COMMANDS),
     "tree": ("behaviour-tree files", TREE_COMMANDS),
     "trace": ("episode traces", TRACE_COMMANDS),
     "demo": ("demonstrations for the learned arbiter", DEMO_COMMANDS),

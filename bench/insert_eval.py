@@ -6,7 +6,8 @@ Each trial is one seeded :class:`skills.insert.env.InsertEnv` set-up (part held 
 its receptacle, goal error of ``noise`` mm per axis and ``noise`` degrees per axis), then the
 INSERT skill runs with the learned policy or the scripted spiral baseline on the *same* seeds.
 Cases: the nine FMB pegs (only the hexagon is seen in training), the Beam and Stool legs and
-feet, and the FMB board rebuilt with 0.5 mm per-side clearance. Writes JSON and a Markdown table
+feet, and the FMB board rebuilt with 0.5 mm per-side clearance; or, with ``--task FILE
+[--parts ...]``, the parts of any task file (a mesh joint keeps the clearance its mesh models). Writes JSON and a Markdown table
 under ``results/``; ``--merge a.json b.json`` combines runs (e.g. methods run in parallel).
 """
 
@@ -32,6 +33,33 @@ FMB_PEGS = ("hexagon", "star", "squarecircle", "3prong", "circle", "oval", "arch
 FURNITURE = (("beam", "leg_1"), ("beam", "foot_1"), ("stool", "leg_1"), ("stool", "foot_1"))
 
 
+def task_cases(task_file: str, parts: list[str] | None) -> list[dict]:
+    """Cases on a user's task file: each listed part (default: every movable part) at the
+    clearance the task builds it with."""
+    from arch_bt.tasks import load_task
+
+    task = load_task(task_file)
+    movable = [n for n, p in task.parts.items() if not p.fixed]
+    unknown = [p for p in parts or [] if p not in movable]
+    if unknown:
+        raise SystemExit(f"--parts: {', '.join(unknown)} not movable parts of {task_file} "
+                         f"(movable: {', '.join(movable)})")
+    path = str(Path(task_file).resolve())
+    return [dict(task=path, part=p, clearance=None, label=f"{task.name}/{p}")
+            for p in parts or movable]
+
+
+def _task_path(case: dict) -> str:
+    t = case["task"]
+    return t if t.endswith(".yaml") else f"tasks/{t}.yaml"
+
+
+def _above_clearance(row: dict) -> bool:
+    """The goal error exceeds the clearance (unknown for a mesh joint: any error counts)."""
+    c = row["clearance_mm"]
+    return row["noise_mm"] > (0.0 if c is None else c)
+
+
 def cases(selected: list[str] | None) -> list[dict]:
     out = [dict(task="fmb", part=p, clearance=None, label=f"fmb/{p}") for p in FMB_PEGS]
     out += [dict(task=t, part=p, clearance=None, label=f"{t}/{p}") for t, p in FURNITURE]
@@ -48,7 +76,7 @@ def run_case(case: dict, methods: list[str], noise_mm: float, seeds: list[int], 
     from skills.insert.scripted import ScriptedInsert
     from skills.insert.skill import InsertParams, InsertSkill
 
-    cfg = InsertEnvConfig(task=f"tasks/{case['task']}.yaml", part=case["part"], max_seconds=timeout_s,
+    cfg = InsertEnvConfig(task=_task_path(case), part=case["part"], max_seconds=timeout_s,
                           clearances_mm=None if case["clearance"] is None else (case["clearance"],))
     cfg = cfg.noise(noise_mm)
     env = InsertEnv(cfg)
@@ -114,7 +142,7 @@ def paired_lines(rows: list[dict]) -> list[str]:
     out = []
     for r in rows:
         res = r["results"]
-        if not {"learned", "scripted"} <= set(res) or r["noise_mm"] <= r["clearance_mm"]:
+        if not {"learned", "scripted"} <= set(res) or not _above_clearance(r):
             continue
         lo, so = res["learned"].get("outcomes"), res["scripted"].get("outcomes")
         if not lo or not so or len(lo) != len(so):
@@ -149,14 +177,14 @@ def markdown(rows: list[dict], meta: dict) -> str:
         for n in noises:
             row = next((r for r in rows if r["case"] == lab and r["noise_mm"] == n), None)
             if row:
-                clr = f"{row['clearance_mm']:g}"
+                clr = "mesh" if row["clearance_mm"] is None else f"{row['clearance_mm']:g}"
             for m in methods:
                 d = row["results"].get(m) if row else None
                 if d is None:
                     cells.append("–")
                 else:
                     txt = f"{100 * d['rate']:.0f}"
-                    if n > 0 and row["clearance_mm"] < n and len(methods) > 1 and m == "learned":
+                    if _above_clearance(row) and len(methods) > 1 and m == "learned":
                         other = [row["results"][o]["rate"] for o in methods if o != m and o in row["results"]]
                         if other and d["rate"] > max(other):
                             txt = f"**{txt}**"
@@ -175,6 +203,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed0", type=int, default=20_000)
     ap.add_argument("--noise", nargs="+", type=float, default=[0.0, 2.0, 4.0])
     ap.add_argument("--cases", nargs="*", default=None, help="labels (fmb/hexagon) or groups (fmb, beam, fmb0.5)")
+    ap.add_argument("--task", default=None, help="a task file: its parts instead of the built-in "
+                                                 "cases")
+    ap.add_argument("--parts", nargs="+", default=None, help="with --task: these movable parts "
+                                                            "(default: all)")
     ap.add_argument("--timeout", type=float, default=10.0, help="s per attempt")
     ap.add_argument("--checkpoint", default=str(REPO / "checkpoints" / "insert" / "insert_hexagon.zip"))
     ap.add_argument("--by-kind", nargs="*", default=None, metavar="CAD_KIND=ZIP",
@@ -210,7 +242,9 @@ def main(argv: list[str] | None = None) -> int:
         meta["by_cad_kind"] = {k: _rel(v) for k, v in by_kind.items()}
         doc = {"meta": meta, "rows": []}
         t0 = time.perf_counter()
-        for case in cases(args.cases):
+        if args.parts and not args.task:
+            raise SystemExit("--parts needs --task")
+        for case in (task_cases(args.task, args.parts) if args.task else cases(args.cases)):
             for n in args.noise:
                 row = run_case(case, args.methods, n, seeds, args.timeout, args.checkpoint, by_kind)
                 doc["rows"].append(row)

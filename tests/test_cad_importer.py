@@ -30,7 +30,7 @@ FMB_NAMES = sorted(p.stem for p in FMB_DIR.glob("*.obj")) if FMB_DIR.is_dir() el
 @pytest.mark.parametrize("name", FMB_NAMES)
 def test_real_fmb_meshes_load_watertight_with_readme_volume(name):
     meta = _measurements()[name]
-    part = load_mesh_file(FMB_DIR / f"{name}.obj", scale=0.001)
+    part = load_mesh_file(FMB_DIR / f"{name}.obj", scale=0.001, collision="convex_hull")
     mesh = part.solids[0]
     assert mesh.is_watertight()
     assert part.volume() * 1e9 == pytest.approx(meta["volume_mm3"], rel=0.005)

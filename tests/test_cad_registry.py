@@ -68,7 +68,14 @@ def _example_params(kind: str) -> dict:
         return {"shape": "star"}
     if kind == "mesh":
         return {"file": "box.obj", "scale": 0.001}
+    if kind == "extrusion":
+        return {"profile_mm": SQUARE_MM, "length_mm": 60}
+    if kind == "extrusion_block":
+        return {"profile_mm": SQUARE_MM}
     return {}
+
+
+SQUARE_MM = [[0, 0], [30, 0], [30, 30], [0, 30]]
 
 
 @pytest.mark.parametrize("kind", sorted(CAD_KINDS))
@@ -112,4 +119,4 @@ def test_missing_mesh_file_is_a_mesh_error(tmp_path):
     from arch_bt.errors import MeshFileError
 
     with pytest.raises(MeshFileError, match="gone.obj"):
-        PartFactory().build("mesh", {"file": "gone.obj"}, base_dir=tmp_path)
+        PartFactory().build("mesh", {"file": "gone.obj", "units": "mm"}, base_dir=tmp_path)

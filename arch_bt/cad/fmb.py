@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from arch_bt.cad.decompose import decompose_polygon, decompose_region
+from arch_bt.cad.extrusion import Slab, build_slabs, grasp_site
 from arch_bt.cad.mesh import TriMesh, convex_prism_vertices, extrude_region
 from arch_bt.cad.polygon import (
     Polygon,
@@ -213,35 +214,25 @@ def fmb_peg(shape: str, length_mm: float = 100.0) -> PartGeometry:
     if not length_mm > 0:
         raise GeometryError(f"fmb_peg: length_mm must be positive, got {length_mm}")
     zlo, zhi = -length_mm / 2, length_mm / 2
-    solids: list[TriMesh] = []
-    collision: list[np.ndarray] = []
-    vol = 0.0
     z_split = zlo + sec.prong_fraction * length_mm
-    for comp in sec.profile:
-        pieces = decompose_polygon(comp)
-        solids.append(_scaled(extrude_region(comp, (), zlo, z_split, pieces=pieces)))
-        collision += _prisms(pieces, zlo, z_split)
-        vol += area(comp) * (z_split - zlo)
+    slabs = [Slab(comp, (), zlo, z_split) for comp in sec.profile]
     if sec.base is not None:
-        pieces = decompose_polygon(sec.base)
-        solids.append(_scaled(extrude_region(sec.base, (), z_split, zhi, pieces=pieces)))
-        collision += _prisms(pieces, z_split, zhi)
-        vol += area(sec.base) * (zhi - z_split)
+        slabs.append(Slab(sec.base, (), z_split, zhi))
         grasp_z, grasp_section = (z_split + zhi) / 2, sec.base
     else:
         grasp_z, grasp_section = length_mm / 4, sec.profile[0]  # centre of the upper half
+    solids, collision, vol = build_slabs(slabs)
     axis = {"x": 0, "y": 1}[sec.grasp_closing]
     grasp_w = extent(grasp_section)[axis]
-    # the grasp site's x axis is the closing direction (arch_bt.grasp): turned 90 deg for y
-    grasp_q = (0.0, 0.0, 0.0, 1.0) if axis == 0 else (0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5))
     return PartGeometry(
         name=f"fmb_{shape}",
         solids=tuple(solids),
         collision=tuple(collision),
-        analytic_volume=vol * MM**3,
+        analytic_volume=vol,
         sites={
             "tip": Pose((0.0, 0.0, zlo * MM)),
-            "grasp": Pose((0.0, 0.0, grasp_z * MM), grasp_q),
+            # the grasp site's x axis is the closing direction (arch_bt.grasp)
+            "grasp": grasp_site(grasp_z, sec.grasp_closing),
         },
         z_symmetry_order=sec.z_symmetry_order,
         flip_symmetric=sec.flip_symmetric,

@@ -15,11 +15,17 @@ import numpy as np
 
 from arch_bt.cad.mesh import TriMesh
 from arch_bt.cad.part import PartGeometry
-from arch_bt.errors import MeshFileError
+from arch_bt.errors import GeometryError, MeshFileError
 
 log = logging.getLogger(__name__)
 
-COLLISION_MODES = ("convex_hull", "convex_groups", "static_trimesh")
+#: ``auto``: one hull when the mesh is convex, else ``decompose`` (never a silent hull of a
+#: non-convex part); ``decompose``: CoACD pieces that keep holes and concavities
+#: (:mod:`arch_bt.cad.convex`); ``convex_hull``: one hull (the holes are filled);
+#: ``convex_groups``: one hull per OBJ group; ``static_trimesh``: the mesh itself, fixed bodies
+COLLISION_MODES = ("auto", "decompose", "convex_hull", "convex_groups", "static_trimesh")
+#: metres per file unit
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 _STL_RECORD = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 _OBJ_IGNORED = {"vt", "vn", "vp", "mtllib", "usemtl", "s", "l", "p", "#"}
 
@@ -28,11 +34,13 @@ def load_mesh_file(
     path: str | Path,
     scale: float = 1.0,
     name: str | None = None,
-    collision: str = "convex_hull",
+    collision: str = "auto",
 ) -> PartGeometry:
     """Read an OBJ or STL mesh, scale it to metres and wrap it as a part.
 
-    collision: "convex_hull" (one piece, all vertices: the simulator takes their hull),
+    collision (:data:`COLLISION_MODES`): "auto" (one hull if the mesh is convex, else
+    "decompose"), "decompose" (CoACD convex pieces keeping holes and concavities, cached),
+    "convex_hull" (one piece, all vertices: the simulator takes their hull, filling any hole),
     "convex_groups" (one hull per OBJ ``o``/``g`` group), "static_trimesh" (collide as the mesh
     itself; only valid for fixed bodies).
     """
@@ -59,7 +67,18 @@ def load_mesh_file(
     mesh = TriMesh(verts, faces)
     if not mesh.is_watertight():
         log.warning("%s: mesh is not watertight after merging vertices; volume is unreliable", p)
-    if collision == "convex_groups":
+    if collision == "auto":
+        from arch_bt.cad.convex import is_convex
+
+        collision = "convex_hull" if mesh.is_watertight() and is_convex(mesh) else "decompose"
+    if collision == "decompose":
+        from arch_bt.cad.convex import decompose_mesh
+
+        try:
+            pieces = decompose_mesh(mesh, name=str(p)).pieces
+        except GeometryError as e:
+            raise MeshFileError(p, str(e).removeprefix(f"{p}: ")) from None
+    elif collision == "convex_groups":
         pieces = tuple(
             mesh.vertices[np.unique(faces[groups == g])] for g in np.unique(groups)
         )

@@ -224,3 +224,22 @@ def merge_meshes(meshes: Sequence[TriMesh]) -> TriMesh:
     if not meshes:
         raise GeometryError("merge_meshes: nothing to merge")
     return meshes[0].merged(meshes[1:])
+
+
+def section_extent(mesh: TriMesh, frame: Pose, axis: int = 0) -> float | None:
+    """Width along ``frame``'s ``axis`` of the mesh's cross-section by ``frame``'s x-y plane
+    (e.g. the finger span at a grasp site); None when the plane misses the mesh."""
+    R = frame.rotation
+    local = (np.asarray(mesh.vertices) - np.asarray(frame.position)) @ R  # into the frame
+    tri = local[np.asarray(mesh.faces)]  # (F, 3, 3)
+    z = tri[..., 2]
+    pts = []
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        za, zb = z[:, a], z[:, b]
+        cross = (za < 0) != (zb < 0)
+        t = za[cross] / (za[cross] - zb[cross])
+        pts.append(tri[cross, a] + t[:, None] * (tri[cross, b] - tri[cross, a]))
+    p = np.concatenate(pts)
+    if not len(p):
+        return None
+    return float(p[:, axis].max() - p[:, axis].min())

@@ -2,20 +2,27 @@
 
 Why a declared parameter table: a task file is validated as a whole before anything is built
 (every unknown key, wrong type and out-of-range value reported at once), and the table doubles
-as the schema users read. Registration is explicit (:func:`default_kinds`), duplicates fail.
+as the schema users read (``arch cad kinds``). Registration is explicit (:func:`default_kinds`),
+duplicates fail.
+
+Plug-ins (a project's own kinds, without editing ARCH-BT): a module that defines
+``cad_kinds()`` returning :class:`CadKind` objects, named by a task file's ``plugins:`` list (a
+``.py`` file relative to the task file, or an importable module), or installed under the entry
+point group :data:`ENTRY_POINT_GROUP`. :meth:`CadLibrary.extended` adds them to a library;
+a name already taken is an error.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arch_bt.cad import fmb, furniture
-from arch_bt.cad.importer import COLLISION_MODES, load_mesh_file
+from arch_bt.cad import extrusion, fmb, furniture
+from arch_bt.cad.importer import COLLISION_MODES, UNITS, load_mesh_file
 from arch_bt.cad.part import PartGeometry
 from arch_bt.errors import GeometryError
 
@@ -69,13 +76,18 @@ class ParamSpec:
 
 @dataclass(frozen=True)
 class CadKind:
-    """A buildable part kind: its builder and the parameters it accepts."""
+    """A buildable part kind: its builder and the parameters it accepts.
+
+    ``check``: the rules between parameters (or inside a list parameter) that the type table
+    cannot state; it gets the given parameters and returns problems, each ``"key: what"``.
+    """
 
     name: str
     builder: Callable[..., PartGeometry]
     params: Mapping[str, ParamSpec] = field(default_factory=dict)
     doc: str = ""
     uses_files: bool = False  # builder gets `base_dir` to resolve relative paths
+    check: Callable[[Mapping[str, Any]], list[str]] | None = None
 
 
 def register_kind(registry: dict[str, CadKind], kind: CadKind) -> None:
@@ -89,11 +101,24 @@ def _pos(default: float, doc: str = "", hi: float | None = None) -> ParamSpec:
     return ParamSpec(float, default, lo=0.0, lo_open=True, hi=hi, doc=doc)
 
 
-def _mesh_builder(file: str, scale: float, collision: str, base_dir: Path | None) -> PartGeometry:
+def _mesh_builder(file: str, scale: float | None, units: str | None, collision: str,
+                  base_dir: Path | None) -> PartGeometry:
     path = Path(file)
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
-    return load_mesh_file(path, scale=scale, collision=collision)
+    factor = UNITS[units] if units is not None else scale
+    assert factor is not None  # _mesh_problems: exactly one of scale and units
+    return load_mesh_file(path, scale=factor, collision=collision)
+
+
+def _mesh_problems(params: Mapping[str, Any]) -> list[str]:
+    given = [k for k in ("scale", "units") if k in params]
+    if len(given) == 1:
+        return []
+    if not given:
+        return ["units: missing: a mesh file has no units; give units (one of "
+                f"{', '.join(UNITS)}) or scale (metres per file unit, 0.001 for mm)"]
+    return ["scale: give units or scale, not both"]
 
 
 def default_kinds() -> dict[str, CadKind]:
@@ -191,11 +216,47 @@ def default_kinds() -> dict[str, CadKind]:
             _mesh_builder,
             {
                 "file": ParamSpec(str, doc="OBJ or STL path, relative to the task file"),
-                "scale": _pos(1.0, "file units -> metres (0.001 for mm)"),
-                "collision": ParamSpec(str, "convex_hull", choices=COLLISION_MODES),
+                "units": ParamSpec(str, None, choices=tuple(UNITS),
+                                   doc="the file's length unit (or give scale)"),
+                "scale": ParamSpec(float, None, lo=0.0, lo_open=True,
+                                   doc="metres per file unit (or give units)"),
+                "collision": ParamSpec(str, "auto", choices=COLLISION_MODES,
+                                       doc="auto: one hull if convex, else CoACD pieces"),
             },
-            "an imported OBJ/STL mesh",
+            "an imported OBJ/STL mesh; declare its sites (tip, grasp, hole_*) in the task "
+            "file",
             uses_files=True,
+            check=_mesh_problems,
+        ),
+        CadKind(
+            "extrusion",
+            extrusion.extruded_part,
+            {
+                "profile_mm": ParamSpec(list, doc="[[x, y], ...] the cross-section (mm)"),
+                "length_mm": _pos(REQUIRED, "along part z", hi=1000.0),
+                "holes_mm": ParamSpec(list, [], doc="through-holes: [[[x, y], ...], ...]"),
+                "z_symmetry_order": ParamSpec(int, 1, lo=0, hi=64,
+                                              doc="rotational symmetry about z (0: round)"),
+                "flip_symmetric": ParamSpec(bool, False, doc="same shape upside down"),
+                "grasp_closing": ParamSpec(str, "x", choices=("x", "y"),
+                                           doc="the fingers' closing axis"),
+            },
+            "a straight prism of a 2-D profile (the FMB pegs' code path); sites tip, grasp",
+            check=extrusion.extrusion_problems,
+        ),
+        CadKind(
+            "extrusion_block",
+            extrusion.extrusion_block,
+            {
+                "profile_mm": ParamSpec(list, doc="the peg's cross-section (mm)"),
+                "clearance_mm": ParamSpec(float, 1.0, lo=0.0, hi=5.0, hi_open=True,
+                                          doc="per side"),
+                "size_mm": ParamSpec(list, None, doc="[x, y] of the block (default: hole + "
+                                                    "60 mm)"),
+                "thickness_mm": _pos(50.0, hi=500.0),
+            },
+            "a block with a through-hole of a profile at a clearance; site hole",
+            check=extrusion.extrusion_problems,
         ),
     ]
     for k in kinds:
@@ -225,6 +286,8 @@ def validate_params(
                 problems.append(msg)
         elif ps.default is REQUIRED:
             problems.append(f"{kind}: missing required parameter {key!r}")
+    if spec.check is not None and not problems:
+        problems += [f"{kind}.{msg}" for msg in spec.check(params)]
     return problems
 
 
@@ -249,6 +312,15 @@ def kinds_schema(registry: Mapping[str, CadKind] = CAD_KINDS) -> dict[str, dict[
     }
 
 
+def _frozen(v: Any) -> Any:
+    """A hashable copy of a parameter value (lists of vertices become tuples)."""
+    if isinstance(v, (list, tuple)):
+        return tuple(_frozen(x) for x in v)
+    if isinstance(v, Mapping):
+        return tuple(sorted((k, _frozen(x)) for k, x in v.items()))
+    return v
+
+
 class PartFactory:
     """Builds parts from (kind, params), caching by the full frozen parameter set.
 
@@ -270,7 +342,7 @@ class PartFactory:
             k: float(params[k]) if k in params and s.type is float else params.get(k, s.default)
             for k, s in spec.params.items()
         }
-        key: tuple[Any, ...] = (kind, tuple(sorted(full.items())))
+        key: tuple[Any, ...] = (kind, _frozen(sorted(full.items())))
         if spec.uses_files:
             bd = Path(base_dir).resolve() if base_dir is not None else None
             full["base_dir"] = bd
@@ -303,3 +375,96 @@ def build_part(
 def clear_cache() -> None:
     """Forget every built part (benchmarks use it to time the cold path)."""
     _DEFAULT_FACTORY.clear()
+    if _INSTALLED is not None:
+        _INSTALLED._factory.clear()
+
+
+# --- libraries and plug-ins ---------------------------------------------------------------------
+ENTRY_POINT_GROUP = "arch_bt.cad_kinds"
+PLUGIN_FUNCTION = "cad_kinds"
+
+
+class CadLibrary:
+    """A set of kinds and the factory that builds them: what a task file's parts are made of.
+
+    It satisfies the task loader's ``CadRegistry`` protocol; the module-level
+    :func:`validate_params` and :func:`build_part` are the default library's."""
+
+    def __init__(self, kinds: Mapping[str, CadKind]):
+        self.kinds: Mapping[str, CadKind] = dict(kinds)
+        self._factory = PartFactory(self.kinds)
+
+    def validate_params(self, kind: str, params: Mapping[str, Any]) -> list[str]:
+        return validate_params(kind, params, self.kinds)
+
+    def build_part(self, kind: str, params: Mapping[str, Any],
+                   base_dir: str | Path | None = None) -> PartGeometry:
+        return self._factory.build(kind, params, base_dir)
+
+    def extended(self, kinds: Iterable[Any], source: str) -> CadLibrary:
+        """This library plus ``kinds`` (from ``source``, for the messages); a kind that is not a
+        :class:`CadKind` or whose name is taken is a GeometryError."""
+        reg = dict(self.kinds)
+        for k in kinds:
+            if not isinstance(k, CadKind):
+                raise GeometryError(f"{source}: {PLUGIN_FUNCTION}() must return CadKind "
+                                    f"objects, got {type(k).__name__} ({k!r})")
+            if k.name in reg:
+                raise GeometryError(f"{source}: CAD kind {k.name!r} is already registered")
+            reg[k.name] = k
+        return CadLibrary(reg)
+
+
+def plugin_kinds(ref: str, base_dir: Path | None = None) -> list[CadKind]:
+    """The kinds a plug-in defines: ``ref`` is a ``.py`` file (relative to ``base_dir``) or an
+    importable module; either must define ``cad_kinds()``. Errors are GeometryErrors that
+    name the plug-in."""
+    import importlib
+    import importlib.util
+
+    if ref.endswith(".py"):
+        path = Path(ref) if Path(ref).is_absolute() or base_dir is None else base_dir / ref
+        if not path.is_file():
+            raise GeometryError(f"plug-in file not found: {ref!r} (resolved: {path.resolve()})")
+        name = "arch_bt_plugin_" + "".join(c if c.isalnum() else "_" for c in str(path.resolve()))
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        try:
+            spec.loader.exec_module(module)
+        except Exception as e:  # the user's code: say where it failed, not a traceback
+            raise GeometryError(f"plug-in {ref!r} failed to load: {type(e).__name__}: {e}"
+                                ) from None
+    else:
+        try:
+            module = importlib.import_module(ref)
+        except Exception as e:
+            raise GeometryError(f"plug-in module {ref!r} cannot be imported: "
+                                f"{type(e).__name__}: {e}") from None
+    fn = getattr(module, PLUGIN_FUNCTION, None)
+    if not callable(fn):
+        raise GeometryError(f"plug-in {ref!r} defines no {PLUGIN_FUNCTION}() function")
+    try:
+        return list(fn())
+    except Exception as e:
+        raise GeometryError(f"plug-in {ref!r}: {PLUGIN_FUNCTION}() failed: "
+                            f"{type(e).__name__}: {e}") from None
+
+
+_INSTALLED: CadLibrary | None = None
+
+
+def installed_library() -> CadLibrary:
+    """The shipped kinds plus those of installed packages (entry point group
+    :data:`ENTRY_POINT_GROUP`, each naming a module with ``cad_kinds()``); built once, so
+    its parts are cached across task loads."""
+    global _INSTALLED
+    if _INSTALLED is None:
+        from importlib.metadata import entry_points
+
+        lib = CadLibrary(CAD_KINDS)
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            lib = lib.extended(plugin_kinds(ep.value.split(":")[0]),
+                               f"entry point {ep.name!r}")
+        _INSTALLED = lib
+    return _INSTALLED

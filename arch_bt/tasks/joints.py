@@ -2,23 +2,39 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 from arch_bt.tasks.spec import TaskQueryError, TaskSpec
 
 
-def joint_clearance(task: TaskSpec, part: str) -> float:
-    """Per-side clearance (m) of ``part``'s joint: a CAD parameter of whichever side has the hole
-    (the board or base for pegs and legs, the foot itself for a foot sliding onto a leg)."""
+def cad_clearance_mm(kind: str, params: Mapping[str, Any]) -> float | None:
+    """The per-side clearance (mm) a part of this CAD kind is built with; None if the kind
+    has no ``clearance_mm`` parameter (a mesh, a plug-in's kind)."""
     from arch_bt.cad.registry import CAD_KINDS
 
+    spec = CAD_KINDS.get(kind)
+    if spec is None or "clearance_mm" not in spec.params:
+        return None
+    return float(dict(params).get("clearance_mm", spec.params["clearance_mm"].default))
+
+
+def joint_clearance(task: TaskSpec, part: str) -> float:
+    """Per-side clearance (m) of ``part``'s joint: stated in the task file (``goal:
+    clearance_mm``), else a CAD parameter of whichever side has the hole (the board or base for
+    pegs and legs, the foot itself for a foot sliding onto a leg). The loader refuses a joint
+    that has neither."""
     spec = task.part(part)
     if spec.goal is None:
         raise TaskQueryError(f"part {part!r} is fixed; it has no joint")
+    if spec.goal.clearance_mm is not None:
+        return spec.goal.clearance_mm / 1000.0
     for side in (spec, task.part(spec.goal.receptacle)):
-        accepted = CAD_KINDS[side.cad.kind].params
-        if "clearance_mm" in accepted:
-            mm = dict(side.cad.params).get("clearance_mm", accepted["clearance_mm"].default)
-            return float(mm) / 1000.0
-    raise TaskQueryError(f"neither {part!r} nor its receptacle has a clearance parameter")
+        mm = cad_clearance_mm(side.cad.kind, side.cad.params)
+        if mm is not None:
+            return mm / 1000.0
+    raise TaskQueryError(f"neither {part!r} nor its receptacle has a clearance parameter, and "
+                         "its goal states none")
 
 
 def joint_symmetry_order(task: TaskSpec, part: str) -> int:

@@ -46,17 +46,28 @@ FIXTURE_KIND = "fmb_fixture"  # the re-orientation fixture that a ``side`` spawn
 
 
 class CadRegistry(Protocol):
-    """What the loader needs from :mod:`arch_bt.cad.registry` (a module satisfies it)."""
+    """What the loader needs from a CAD library (:class:`arch_bt.cad.registry.CadLibrary`)."""
 
     def validate_params(self, kind: str, params: dict) -> list[str]: ...
 
     def build_part(self, kind: str, params: dict, base_dir: Path) -> PartGeometry: ...
 
+    def extended(self, kinds: Any, source: str) -> CadRegistry: ...
+
 
 def _default_cad() -> CadRegistry:
-    from arch_bt.cad import registry
+    from arch_bt.cad.registry import installed_library
 
-    return registry  # type: ignore[return-value]
+    return installed_library()
+
+
+#: sites every movable part needs (arch_bt.cad.part documents their conventions)
+REQUIRED_SITES = {
+    "tip": "the centre of its insertion end face (+z up in the goal pose, the end at -z)",
+    "grasp": "the centre of the grasped section, fingers closing along the site's x axis",
+}
+#: (m) a part smaller than this in every direction is refused: a unit mistake, most likely
+MIN_PART_SIZE = 0.002
 
 
 @dataclass
@@ -77,6 +88,7 @@ class _Draft:
     site: str | None = None
     depth: float | None = None
     yaw_deg: float | None = 0.0
+    clearance_mm: float | None = None
     requires: tuple[str, ...] = ()
     density: float | None = None
     friction: float | None = None
@@ -114,7 +126,7 @@ class _Loader:
         root = Section.root(self.doc, self.issues)
         root.check_keys(
             required=["schema", "name", "workcell", "defaults", "parts", "shortest_path"],
-            optional=["description"],
+            optional=["description", "plugins"],
         )
         schema = root.string("schema", default=None)
         if schema is not None and schema != SCHEMA:
@@ -124,6 +136,7 @@ class _Loader:
             root.error("name", "name must not be empty")
         description = root.string("description", default="")
         self.workcell = self._workcell(root)
+        self._plugins(root)
         defaults = self._defaults(root.section("defaults", required=False))
         self._parts(root.section("parts", required=False), defaults)
         paths = self._shortest_paths(root.section("shortest_path", required=False))
@@ -176,6 +189,19 @@ class _Loader:
                                    f"{'s' if n != 1 else ''}, listed with its file)")
         return wc
 
+    def _plugins(self, root: Section) -> None:
+        """``plugins: [my_kinds.py, my_package.cad]``: modules whose ``cad_kinds()`` add CAD
+        kinds for this task's parts (arch_bt.cad.registry)."""
+        from arch_bt.cad.registry import plugin_kinds
+
+        refs = root.string_list("plugins", default=()) or ()
+        for i, ref in enumerate(refs):
+            try:
+                self.cad = self.cad.extended(plugin_kinds(ref, self.base_dir),
+                                             f"plug-in {ref!r}")
+            except GeometryError as e:
+                root.error(("plugins", i), str(e))
+
     def _defaults(self, sec: Section | None) -> dict[str, Any]:
         if sec is None or not sec.ok:
             return {}
@@ -208,6 +234,7 @@ class _Loader:
                 continue
             self._part_keys(d)
             self._cad(d)
+            self._declared_geometry(d)
             d.density = psec.number("density", default=defaults.get("density"), lo=1.0,
                                     hi=50000.0)
             d.friction = psec.number("friction", default=defaults.get("friction"), lo=0.0,
@@ -223,7 +250,7 @@ class _Loader:
                 d.requires = psec.string_list("requires", default=()) or ()
 
     def _part_keys(self, d: _Draft) -> None:
-        common = {"cad", "fixed", "density", "friction"}
+        common = {"cad", "fixed", "density", "friction", "sites", "symmetry", "grasp_width"}
         if d.fixed:
             required, allowed = ["cad"], common | {"pose"}
             wrong = {k: "a fixed part is placed before the task starts and takes no "
@@ -252,7 +279,8 @@ class _Loader:
         params = {str(k): v for k, v in sec.value.items() if k != "kind"}
         problems = self.cad.validate_params(kind, dict(params))
         for msg in problems:
-            where = next((k for k in params if f"'{k}'" in msg or msg.startswith(f"{k}:")),
+            where = next((k for k in params if f"'{k}'" in msg or msg.startswith(f"{k}:")
+                          or msg.startswith((f"{kind}.{k}:", f"{kind}.{k}["))),
                          "kind" if f"'{kind}'" in msg else None)
             sec.error(where, msg)
         if problems:
@@ -269,6 +297,85 @@ class _Loader:
                       f"mesh file {written!r} (resolved: {e.path}): {detail}")
         except GeometryError as e:
             sec.error(None, f"cannot build a {kind!r} part: {e}")
+
+    def _declared_geometry(self, d: _Draft) -> None:
+        """The part's ``sites`` (poses in the part frame), ``grasp_width`` (m; measured from
+        the mesh at the grasp site when left out) and ``symmetry``, over its CAD kind's own;
+        then the checks that need the built part: its size, and a movable part's sites."""
+        sites: dict[str, Pose] = {}
+        sec = d.sec.section("sites", required=False)
+        if sec is not None and sec.ok:
+            for name, ssec in sec.sections():
+                pose = read_pose(ssec)
+                if pose is not None:
+                    sites[name] = pose
+        width = d.sec.number("grasp_width", default=None, lo=0.0, hi=1.0)
+        sym: dict[str, Any] = {}
+        ysec = d.sec.section("symmetry", required=False)
+        if ysec is not None and ysec.ok:
+            ysec.check_keys(optional=["z_order", "flip", "flip_axis_deg"])
+            for key, attr, value in (
+                    ("z_order", "z_symmetry_order", ysec.number("z_order", None, 0, 64, True)),
+                    ("flip", "flip_symmetric", ysec.boolean("flip", None)),
+                    ("flip_axis_deg", "flip_axis_deg",
+                     ysec.number("flip_axis_deg", None, -360.0, 360.0))):
+                if value is not None:
+                    sym[attr] = value
+        g = d.geometry
+        if g is None:
+            return
+        if sites or width is not None or sym:
+            from dataclasses import replace
+
+            g = replace(g, sites={**g.sites, **sites}, **sym,
+                        grasp_width=width if width is not None else g.grasp_width)
+        if g.grasp_width is None and "grasp" in g.sites:
+            from arch_bt.cad.mesh import section_extent
+
+            g = replace(g, grasp_width=section_extent(g.visual_mesh(), g.sites["grasp"]))
+        d.geometry = g
+        self._part_size(d)
+        if not d.fixed and d.geometry is not None:
+            self._movable_sites(d)
+
+    def _part_size(self, d: _Draft) -> None:
+        lo, hi = d.geometry.bounds()
+        size = float(np.max(hi - lo))
+        where = "cad"
+        if size < MIN_PART_SIZE:
+            d.sec.error(where, f"the part is {size * 1000:.3g} mm across: far too small (is the "
+                               "mesh's unit right? units: mm for a millimetre file)")
+            d.geometry = None
+        elif self.workcell is not None and size > max(self.workcell.table.size[:2]):
+            t = self.workcell.table.size
+            d.sec.error(where, f"the part is {size:.3g} m across, larger than the table "
+                               f"({t[0]:g} x {t[1]:g} m): is the mesh's unit right (units: mm "
+                               "for a millimetre file)?")
+            d.geometry = None
+
+    def _movable_sites(self, d: _Draft) -> None:
+        g = d.geometry
+        where = "sites" if d.sec.has("sites") else None
+        missing = [s for s in REQUIRED_SITES if s not in g.sites]
+        for s in missing:
+            d.sec.error(where, f"part {d.name!r} ({d.kind}) has no {s!r} site, which a part "
+                               f"that is picked and inserted needs: declare it under sites: "
+                               f"(xyz, rpy_deg in the part frame), {REQUIRED_SITES[s]}")
+        if not missing and g.grasp_width is None:
+            d.sec.error("grasp_width" if d.sec.has("grasp_width") else where,
+                        f"part {d.name!r}: the grasp site's plane misses the part, so the "
+                        "finger span is unknown: move the site onto the part or give "
+                        "grasp_width (m)")
+            missing.append("grasp_width")
+        elif not missing and self.workcell is not None and \
+                g.grasp_width > self.workcell.gripper.max_width:
+            d.sec.error("grasp_width" if d.sec.has("grasp_width") else where,
+                        f"part {d.name!r}: {g.grasp_width * 1000:.1f} mm across the fingers at "
+                        f"its grasp site; the gripper opens {self.workcell.gripper.max_width * 1000:.0f}"
+                        " mm")
+            missing.append("grasp_width")
+        if missing:
+            d.geometry = None  # reported: nothing downstream may trip over it
 
     def _fixed_pose(self, d: _Draft, implicit: list[str]) -> None:
         if not d.sec.has("pose"):
@@ -317,7 +424,9 @@ class _Loader:
         sec = d.sec.section("goal", required=False)
         if sec is None or not sec.ok:
             return
-        sec.check_keys(required=["receptacle", "site", "depth"], optional=["yaw_deg"])
+        sec.check_keys(required=["receptacle", "site", "depth"],
+                       optional=["yaw_deg", "clearance_mm"])
+        d.clearance_mm = sec.number("clearance_mm", default=None, lo=0.0, hi=5.0)
         d.receptacle = sec.string("receptacle", default=None)
         d.site = sec.string("site", default=None)
         d.yaw_deg = sec.number("yaw_deg", default=0.0, lo=-360.0, hi=360.0)
@@ -445,6 +554,7 @@ class _Loader:
         for d in self.drafts.values():  # site checks for every goal, even unresolved ones
             if not d.fixed:
                 self._check_site(d)
+                self._check_clearance(d)
         for n in self.drafts:
             resolve(n)
         return poses
@@ -464,10 +574,25 @@ class _Loader:
             return
         sites = rec.geometry.sites
         if d.site not in sites:
+            have = ", ".join(sorted(sites)) or ("none: declare the hole under the receptacle's "
+                                                 "sites: (xyz, rpy_deg; z out of the opening)")
             d.sec.error(("goal", "site"),
                         f"part {rec.name!r} ({rec.kind}) has no site {d.site!r}; its sites: "
-                        f"{', '.join(sorted(sites))}")
+                        f"{have}")
             d.site = None
+
+    def _check_clearance(self, d: _Draft) -> None:
+        """INSERT needs the joint's clearance: a CAD parameter of one side, or stated."""
+        from arch_bt.tasks.joints import cad_clearance_mm
+
+        rec = self.drafts.get(d.receptacle) if d.receptacle is not None else None
+        if d.clearance_mm is not None or rec is None or d.kind is None or rec.kind is None:
+            return
+        if cad_clearance_mm(d.kind, d.params) is None and \
+                cad_clearance_mm(rec.kind, rec.params) is None:
+            d.sec.error("goal", f"neither {d.name!r} ({d.kind}) nor {rec.name!r} ({rec.kind}) "
+                                "has a clearance parameter: state the joint's clearance per "
+                                "side as goal: clearance_mm (as modelled in the CAD)")
 
     def _goal_pose(self, d: _Draft, resolve) -> Pose | None:
         if (d.receptacle is None or d.receptacle not in self.drafts or d.site is None
@@ -513,7 +638,7 @@ class _Loader:
                             pose_anchor=d.pose_anchor)
         assert d.receptacle and d.site and d.tolerances is not None
         assert d.depth is not None
-        goal = GoalSpec(d.receptacle, d.site, d.depth, float(d.yaw_deg or 0.0))
+        goal = GoalSpec(d.receptacle, d.site, d.depth, float(d.yaw_deg or 0.0), d.clearance_mm)
         return PartSpec(d.name, cad, False, d.density, d.friction, d.tolerances,
                         orientations=d.orientations, goal=goal, requires=tuple(d.requires))
 

@@ -69,6 +69,9 @@ class GoalSpec:
     site: str
     depth: float  # m, how far the part's tip goes below the site along the site's -z
     yaw_deg: float = 0.0
+    #: per-side clearance stated in the task file (mm), for a joint whose CAD has no
+    #: ``clearance_mm`` parameter (a mesh); None: the CAD's (arch_bt.tasks.joints)
+    clearance_mm: float | None = None
 
 
 @dataclass(frozen=True)

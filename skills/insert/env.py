@@ -26,9 +26,10 @@ import numpy as np
 import pybullet as p
 
 from arch_bt.backends.pybullet import PyBulletBackend
-from arch_bt.cad.registry import CAD_KINDS, build_part
+from arch_bt.cad.registry import build_part
 from arch_bt.geometry import Pose, rpy_to_quat
 from arch_bt.tasks import TaskSpec, load_task
+from arch_bt.tasks.joints import cad_clearance_mm, joint_clearance
 from arch_bt.world import AssemblyState, GroundTruthWorld
 from skills.insert.controller import (ACTION_DIM, ControllerConfig, TwistController, compose_action,
                                      make_base, rotvec_to_matrix)
@@ -90,19 +91,26 @@ def resolve_task(path: str) -> TaskSpec:
     return load_task(pth if pth.is_absolute() else REPO / pth)
 
 
-def clearance_side(task: TaskSpec, part: str) -> str:
-    """The part whose CAD has the joint's ``clearance_mm`` (the receptacle, or the part itself
-    for a foot sliding onto a leg)."""
-    for name in (task.part(part).goal.receptacle, part):
-        if "clearance_mm" in CAD_KINDS[task.part(name).cad.kind].params:
-            return name
-    raise ValueError(f"no clearance parameter on the joint of {part!r}")
-
-
-def default_clearance_mm(task: TaskSpec, name: str) -> float:
+def _has_clearance(task: TaskSpec, name: str) -> bool:
     spec = task.part(name)
-    accepted = CAD_KINDS[spec.cad.kind].params
-    return float(dict(spec.cad.params).get("clearance_mm", accepted["clearance_mm"].default))
+    return cad_clearance_mm(spec.cad.kind, spec.cad.params) is not None
+
+
+def clearance_side(task: TaskSpec, part: str) -> str | None:
+    """The part whose CAD has the joint's ``clearance_mm`` (the receptacle, or the part itself
+    for a foot sliding onto a leg); None when neither has one (a mesh: its clearance is what the
+    mesh models, and it cannot be rebuilt at another)."""
+    for name in (task.part(part).goal.receptacle, part):
+        if _has_clearance(task, name):
+            return name
+    return None
+
+
+def default_clearance_mm(task: TaskSpec, name: str) -> float | None:
+    """The clearance (mm per side) the task builds ``name`` with; None if it has no such
+    parameter."""
+    spec = task.part(name)
+    return cad_clearance_mm(spec.cad.kind, spec.cad.params)
 
 
 class InsertEnv(gym.Env):
@@ -147,7 +155,10 @@ class InsertEnv(gym.Env):
         self._recep_pose = t.world_pose(recep)  # a movable receptacle stands assembled (fixed)
         clearances = cfg.clearances_mm
         self._variants: list[str] = []
-        if side == recep:
+        if side is None and clearances is not None:
+            raise ValueError(f"the joint of {self.part!r} has no clearance parameter (its CAD "
+                             "is a mesh or a plug-in's): leave clearances_mm unset")
+        if side is None or side == recep:
             rspec = t.part(recep)
             builds = [None] if clearances is None else list(clearances)
             for k, c in enumerate(builds):
@@ -157,7 +168,10 @@ class InsertEnv(gym.Env):
                 be.add_part(name, geom, self._recep_pose if k == 0 else Pose(tuple(PARK + [k, 0, 0])),
                             fixed=True, friction=rspec.friction)
                 self._variants.append(name)
-            self._clearances = [default_clearance_mm(t, recep) if c is None else float(c) for c in builds]
+            # a mesh joint: the clearance its goal states (arch_bt.tasks.joints)
+            self._clearances = [(default_clearance_mm(t, recep) if side is not None
+                                 else 1000.0 * joint_clearance(t, self.part))
+                                if c is None else float(c) for c in builds]
             part_geom = self.geometry
         else:  # the hole is in the part itself: one build, at the first listed clearance
             be.add_part(f"{recep}#0", t.geometry(recep), self._recep_pose, fixed=True,

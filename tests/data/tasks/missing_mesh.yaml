@@ -12,7 +12,7 @@ parts:
     cad: {kind: stool_base}
     fixed: true
   bracket:
-    cad: {kind: mesh, file: meshes/no_such_bracket.obj}
+    cad: {kind: mesh, file: meshes/no_such_bracket.obj, units: mm}
     fixed: true
     pose: {xyz: [0.4, -0.1, 0.0]}
 shortest_path:
