@@ -42,14 +42,21 @@ class EpisodeResult:
         return self.status == "success"
 
 
+#: ticks between two compact ``state`` lines (12.5 Hz at 125 Hz control: an insertion of 2 s
+#: gets 25 points, where the 1 Hz snapshots give it two)
+STATE_EVERY = 10
+
+
 class Tracer:
     """Watches the tree after every tick: status transitions of every node, the nodes' events,
-    periodic world snapshots. Hooks in from outside; nodes never write the trace."""
+    periodic world snapshots and a compact robot state. Hooks in from outside; nodes never
+    write the trace."""
 
     def __init__(self, writer: TraceWriter | None, tree: EngineTree, ctx: EngineContext,
-                 snapshot_every: int = 125):
+                 snapshot_every: int = 125, state_every: int = STATE_EVERY):
         self.writer, self.tree, self.ctx = writer, tree, ctx
         self.snapshot_every = snapshot_every
+        self.state_every = state_every
         self._nodes = [tree.behaviours[i] for i in sorted(tree.behaviours)]
         self._last = [Status.INVALID] * len(self._nodes)
         self.counts = {"decision": 0, "primitive_start": 0}
@@ -64,7 +71,16 @@ class Tracer:
                            "control_dt": self.ctx.clock.dt, "world": getattr(
                                self.ctx.world, "source", "?"), "code": code_version(),
                            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **info,
-                           "nodes": nodes})
+                           "goals": self._goals(), "nodes": nodes})
+
+    def _goals(self) -> dict[str, Any]:
+        """Each movable part's nominal goal pose (what a viewer measures distances to)."""
+        task = self.ctx.task
+        try:
+            return {n: task.goal_pose(n) for n in task.movable_parts}
+        except Exception as e:  # noqa: BLE001 - a header must never end an episode
+            log.warning("trace header without goal poses: %s", e)
+            return {}
 
     def after_tick(self) -> None:
         clock = self.ctx.clock
@@ -91,6 +107,29 @@ class Tracer:
                                   part=(ev.data.get("params") or {}).get("part"))
         if w is not None and self.snapshot_every and clock.tick % self.snapshot_every == 0:
             self.snapshot()
+        if w is not None and self.state_every and clock.tick % self.state_every == 0:
+            self.state()
+
+    def state(self) -> None:
+        """A compact ``state`` line: EE position (m, 0.1 mm), gripper width (m), force (N) and
+        the held part's position; about 100 bytes."""
+        if self.writer is None:
+            return
+        be, ctx = self.ctx.backend, self.ctx
+        rec: dict[str, Any] = {"type": "state", "tick": ctx.clock.tick,
+                               "t": round(ctx.clock.time, 4)}
+        try:
+            f = be.wrench()
+            rec.update(xyz=[round(float(x), 4) for x in be.ee_pose().position],
+                       g=round(float(be.gripper_width()), 5),
+                       f=[round(float(x), 2) for x in f[:3]])
+            held = ctx.world.state.held
+            if held is not None:
+                rec.update(held=held,
+                           hp=[round(float(x), 4) for x in be.body_pose(held).position])
+        except Exception as e:  # noqa: BLE001 - a state line must never end an episode
+            rec["error"] = f"{type(e).__name__}: {e}"
+        self.writer.write(rec)
 
     def snapshot(self, at: str | None = None, part: str | None = None) -> None:
         if self.writer is None:
@@ -116,14 +155,14 @@ class Tracer:
 def run_episode(tree: EngineTree, ctx: EngineContext,
                 policies: ArbiterPolicy | Mapping[str, ArbiterPolicy] | None = None, *,
                 horizon: int = DEFAULT_HORIZON, trace: TraceWriter | None = None,
-                snapshot_every: int = 125, observers: Sequence[Callable[[], None]] = (),
-                **header: Any) -> EpisodeResult:
+                snapshot_every: int = 125, state_every: int = STATE_EVERY,
+                observers: Sequence[Callable[[], None]] = (), **header: Any) -> EpisodeResult:
     """Bind ``tree`` to ``ctx`` and tick it to the end. ``header`` goes into the trace header
     (seed, policy name, ...); ``observers`` are called after every tick (a demonstration
     recorder samples the robot there). The tree is shut down (anything running halted) at the
     end."""
     tree.bind(ctx, policies)
-    tracer = Tracer(trace, tree, ctx, snapshot_every)
+    tracer = Tracer(trace, tree, ctx, snapshot_every, state_every)
     if "policy" not in header and policies is not None:
         header["policy"] = (getattr(policies, "name", "?") if not isinstance(policies, Mapping)
                             else {k: getattr(p, "name", "?") for k, p in policies.items()})

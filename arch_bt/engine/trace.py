@@ -11,7 +11,14 @@ Lines (``type``):
   feasibility, scores, choice, params) and how each chosen option ended;
 * ``primitive_start`` / ``primitive_end``: skill, resolved params, outcome, reason, stage;
 * ``snapshot``: periodic world state (part poses, EE pose, wrench, gripper, held, done);
+* ``state``: a compact robot state every few ticks (EE position, gripper width, force, the held
+  part's position), for plots finer than the 1 Hz snapshots;
 * ``result``: the episode's end (status, reason, ticks, sim time, wall time).
+
+Every field of every line, and the versioning rules, are in ``docs/trace_format.md``. In short:
+adding a line type or a field keeps the schema name (readers ignore what they do not know);
+renaming, removing or changing the meaning of one bumps it, and readers refuse a schema they do
+not know (:func:`check_header`).
 
 :func:`read_trace` accepts a truncated file: a partial last line is dropped and reported.
 """
@@ -119,6 +126,18 @@ class Trace:
         return [r for r in self.records if r.get("type") == kind]
 
 
+def check_header(path: str | Path, first: Any) -> dict[str, Any]:
+    """The header of the trace at ``path`` from its first parsed line, or a :class:`TraceError`
+    saying what is wrong: no header, or a schema this version of ARCH-BT cannot read."""
+    if not isinstance(first, dict) or first.get("type") != "header":
+        raise TraceError(f"{path}: no header line; not an ARCH-BT trace")
+    schema = first.get("schema")
+    if schema != TRACE_SCHEMA:
+        raise TraceError(f"{path}: unknown trace schema {schema!r}; this version of ARCH-BT reads "
+                         f"{TRACE_SCHEMA!r} (see docs/trace_format.md)")
+    return first
+
+
 def read_trace(path: str | Path) -> Trace:
     path = Path(path)
     if path.is_dir():
@@ -142,10 +161,6 @@ def read_trace(path: str | Path) -> Trace:
             bad.append(i)
     if bad:
         truncated = True
-    if not records or records[0].get("type") != "header":
-        raise TraceError(f"{path}: no header line; not an ARCH-BT trace")
-    header = records[0]
-    if header.get("schema") != TRACE_SCHEMA:
-        raise TraceError(f"{path}: schema {header.get('schema')!r}; expected {TRACE_SCHEMA!r}")
+    header = check_header(path, records[0] if records else None)
     result = next((r for r in reversed(records) if r.get("type") == "result"), None)
     return Trace(header, records[1:], result, truncated, bad)
