@@ -240,6 +240,46 @@ def _trace_summary(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _trace_view_args(p: argparse.ArgumentParser) -> None:
+    _trace_file_arg(p)
+    p.add_argument("--out", type=Path, default=None,
+                   help="HTML file to write (default: beside the trace, TRACE.html)")
+    p.add_argument("--image", type=Path, default=None,
+                   help="camera PNG to show (default: one named like the trace beside it)")
+
+
+def _trace_view(args: argparse.Namespace) -> int:
+    from arch_bt.viewer import write_viewer
+
+    out = args.out or args.file.with_suffix(".html")
+    if args.image is not None and not args.image.is_file():
+        raise InputError(f"{args.image}: camera image not found; expected a PNG file")
+    path = write_viewer(args.file, out, image=args.image)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB); open it in a browser")
+    return EXIT_OK
+
+
+def _trace_follow_args(p: argparse.ArgumentParser) -> None:
+    _trace_file_arg(p)
+    p.add_argument("--once", action="store_true", help="draw the current state once and exit")
+    p.add_argument("--interval", type=float, default=0.5, help="seconds between re-reads")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="stop after this many seconds even if the trial has not ended")
+
+
+def _trace_follow(args: argparse.Namespace) -> int:
+    from arch_bt.viewer.follow import follow
+
+    if args.interval <= 0:
+        print("--interval must be positive", file=sys.stderr)
+        return EXIT_CONFIG
+    try:
+        follow(args.file, once=args.once, interval=args.interval, timeout=args.timeout)
+    except KeyboardInterrupt:
+        return EXIT_OK
+    return EXIT_OK
+
+
 TREE_COMMANDS: dict[str, Command] = {
     "validate": Command("check a tree file (and its subtrees) against the node, skill and "
                         "condition registries and its task; exit 2 listing every problem",
@@ -256,6 +296,12 @@ TRACE_COMMANDS: dict[str, Command] = {
                     _trace_show),
     "summary": Command("one episode in a few lines (or --json)", _trace_summary_args,
                        _trace_summary),
+    "view": Command("write one self-contained HTML page of the trace: the tree coloured at a "
+                    "scrubbed time, the primitive timeline, the decisions, plots, failures",
+                    _trace_view_args, _trace_view),
+    "follow": Command("watch a running trial: the tree with statuses, the primitive running "
+                      "now and the last decisions, redrawn as the trace grows",
+                      _trace_follow_args, _trace_follow),
 }
 
 #: group -> (help, commands)

@@ -21,19 +21,27 @@ _SHAPE = {"sequence": "box", "selector": "octagon", "parallel": "parallelogram",
           "condition": "diamond"}
 
 
-def node_stats(trace: Trace) -> dict[int, dict[str, Any]]:
-    stats: dict[int, dict[str, Any]] = defaultdict(lambda: {"final": "INVALID", "runs": 0,
-                                                            "success": 0, "failure": 0})
-    for r in trace.of_type("status"):
-        s = stats[r["node"]]
-        s["final"] = r["to"]
-        if r["to"] == "RUNNING" and r["from"] != "RUNNING":
+def new_node_stats() -> dict[str, Any]:
+    return {"final": "INVALID", "runs": 0, "success": 0, "failure": 0}
+
+
+def count_status(s: dict[str, Any], r: dict[str, Any]) -> None:
+    """Count one ``status`` transition into a node's stats (the one definition of a node's runs:
+    a run starts when it turns RUNNING, or ends SUCCESS/FAILURE within one tick)."""
+    s["final"] = r["to"]
+    if r["to"] == "RUNNING" and r["from"] != "RUNNING":
+        s["runs"] += 1
+    elif r["to"] in ("SUCCESS", "FAILURE"):
+        if r["from"] != "RUNNING":
             s["runs"] += 1
-        elif r["to"] in ("SUCCESS", "FAILURE"):
-            if r["from"] != "RUNNING":
-                s["runs"] += 1
-            s[r["to"].lower()] += 1
-            s["last_msg"] = r.get("msg", "")
+        s[r["to"].lower()] += 1
+        s["last_msg"] = r.get("msg", "")
+
+
+def node_stats(trace: Trace) -> dict[int, dict[str, Any]]:
+    stats: dict[int, dict[str, Any]] = defaultdict(new_node_stats)
+    for r in trace.of_type("status"):
+        count_status(stats[r["node"]], r)
     for r in trace.of_type("primitive_end"):  # exact, even for same-tick restarts
         s = stats[r["node"]]
         s.setdefault("ends", Counter())[r["outcome"]] += 1
