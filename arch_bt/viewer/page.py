@@ -22,9 +22,10 @@ def template() -> str:
 
 
 def model_json(model: ViewerModel) -> str:
-    """The model as JSON safe inside a ``<script>`` element (no ``</`` in it)."""
+    """The model as JSON safe inside a ``<script>`` element: every ``<`` is escaped (``\\u003c``
+    is the same string to JSON), so no text from a trace can close or open an element."""
     text = json.dumps(model.to_json(), separators=(",", ":"), allow_nan=False, default=str)
-    return text.replace("</", "<\\/").replace("<!--", "<\\!--")
+    return text.replace("<", "\\u003c")
 
 
 def render_html(model: ViewerModel) -> str:
