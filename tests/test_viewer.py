@@ -47,11 +47,18 @@ def test_the_model_pairs_every_primitive_and_counts_like_trace_show(trace_file):
     stats = node_stats(trace)
     for n in model.nodes:
         s = stats[n.id]
-        assert (n.runs, n.success, n.failure) == (s["runs"], s["success"], s["failure"])
+        if "ends" in s:  # a primitive: counted from its executions, as trace show's "ends"
+            ends = s["ends"]
+            assert (n.runs, n.success, n.failure) == (sum(ends.values()), ends["success"],
+                                                      ends["failure"])
+        else:
+            assert (n.runs, n.success, n.failure) == (s["runs"], s["success"], s["failure"])
         last = [r for r in model.transitions if r[1] == n.id]
-        if last:  # the last transition carries the node's totals and its final status
+        if last:  # the last transition carries the node's status counts and its final status
             assert STATUSES[last[-1][2]] == s["final"]
             assert (last[-1][3], last[-1][4]) == (s["runs"], s["failure"])
+    insert = next(n for n in model.nodes if n.detail == "INSERT")
+    assert (insert.runs, insert.failure) == (5, 1)  # 4 parts + the retry after the jam
     root = next(n for n in model.nodes if n.parent is None)
     assert root.running_s == pytest.approx(model.t_end, abs=model.dt)  # it ran throughout
     assert [f.reason for f in model.failures] == ["jam"]
@@ -189,7 +196,10 @@ def test_follow_keeps_up_with_a_growing_trace_line_by_line(trace_file, tmp_path)
     expected = node_stats(read_trace(trace_file))
     assert {n: (s["runs"], s["failure"], s["final"]) for n, s in tail.stats.items()} == \
         {n: (s["runs"], s["failure"], s["final"]) for n, s in expected.items()}
+    assert {n: dict(c) for n, c in tail.executions.items()} == \
+        {n: dict(s["ends"]) for n, s in expected.items() if "ends" in s}
     text = render(tail)
+    assert "runs 5, ok 4, failed 1" in text  # INSERT: 4 parts and the retry after the jam
     assert "FINISHED: SUCCESS" in text and "[+] assemble  <arbiter>" in text
     assert "after_failure: INSERT(leg_2)" in text and "last failure:" in text
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +33,8 @@ class TraceTail:
     stats: dict[int, dict[str, Any]] = field(default_factory=dict)
     running: dict[int, dict[str, Any]] = field(default_factory=dict)  # node -> primitive_start
     decisions: deque = field(default_factory=deque)
-    ends: dict[tuple[int, int], dict[str, Any]] = field(default_factory=dict)
+    ends: dict[tuple[int, int], dict[str, Any]] = field(default_factory=dict)  # option_end
+    executions: dict[int, Counter] = field(default_factory=dict)  # primitive -> outcomes
     last_failure: dict[str, Any] | None = None
     robot: dict[str, Any] | None = None  # the last state or snapshot line
     result: dict[str, Any] | None = None
@@ -88,6 +89,7 @@ class TraceTail:
             self.running[int(r["node"])] = r
         elif kind == "primitive_end":
             self.running.pop(int(r["node"]), None)
+            self.executions.setdefault(int(r["node"]), Counter())[str(r.get("outcome"))] += 1
             if r.get("outcome") == "failure":
                 self.last_failure = r
         elif kind == "decision":
@@ -136,8 +138,12 @@ def render(tail: TraceTail, width: int = 100) -> str:
 
     def walk(nid: int, depth: int) -> None:
         n, s = nodes[nid], tail.stats.get(nid, new_node_stats())
+        runs, ok, failed = s["runs"], s["success"], s["failure"]
+        if nid in tail.executions:  # a primitive: exact, even when restarted within a tick
+            ex = tail.executions[nid]
+            runs, ok, failed = sum(ex.values()) + (nid in tail.running), ex["success"], ex["failure"]
         line = (f"  {'  ' * depth}[{_MARK.get(s['final'], '?')}] {n['name']}  <{n['type']}>  "
-                f"runs {s['runs']}, ok {s['success']}, failed {s['failure']}")
+                f"runs {runs}, ok {ok}, failed {failed}")
         out.append(line[:width])
         for c in kids.get(nid, []):
             walk(c, depth + 1)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import base64
 import logging
 import math
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,7 +37,7 @@ class Node:
     detail: str
     parent: int | None
     where: str
-    runs: int  # final counts (the same as ``arch trace show``)
+    runs: int  # final counts: as ``arch trace show``; a primitive's from its executions
     success: int
     failure: int
     running_s: float  # sim time spent RUNNING
@@ -209,6 +209,15 @@ def _bars(trace: Trace, t_end: float) -> list[Bar]:
     return bars
 
 
+def _executions(bars: list[Bar]) -> dict[int, Counter]:
+    """Each primitive node's executions by outcome. Exact where status lines are not: a
+    primitive that fails and is restarted within one tick changes no status between ticks."""
+    out: dict[int, Counter] = defaultdict(Counter)
+    for b in bars:
+        out[b.node][b.outcome] += 1
+    return out
+
+
 def _decisions(trace: Trace, bars: list[Bar], kids: dict[int, list[int]]) -> list[DecisionView]:
     ends = {(int(r["node"]), int(r["index"])): r for r in trace.of_type("option_end")}
     below: dict[int, set[int]] = {}
@@ -343,6 +352,11 @@ def build_model(trace: Trace, source: str | Path | None = None,
     decisions_per_node: dict[int, int] = defaultdict(int)
     for d in trace.of_type("decision"):
         decisions_per_node[int(d["node"])] += 1
+    bars = _bars(trace, t_end)
+    for nid, ends in _executions(bars).items():  # a primitive's exact counts
+        s = stats.setdefault(nid, new_node_stats())
+        s["runs"], s["success"], s["failure"] = sum(ends.values()), ends["success"], ends["failure"]
+        s["running_s"] = sum(b.t1 - b.t0 for b in bars if b.node == nid)
     nodes = []
     for nid in sorted(nodes_h):
         n, s = nodes_h[nid], stats.get(nid, new_node_stats())
@@ -351,7 +365,6 @@ def build_model(trace: Trace, source: str | Path | None = None,
                           None if n.get("parent") is None else int(n["parent"]),
                           str(n.get("where") or ""), s["runs"], s["success"], s["failure"],
                           round(s.get("running_s", 0.0), 4), decisions_per_node.get(nid, 0)))
-    bars = _bars(trace, t_end)
     decisions = _decisions(trace, bars, kids)
     series, source_kind = _series(trace)
     failures, faults = _failures(trace, decisions, bars, t_end)
