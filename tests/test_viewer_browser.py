@@ -1,8 +1,8 @@
 """The trace viewer and the suite report in a real browser (headless Chromium): the pages load
 from disk with no JavaScript console error, the panels render what the trace holds, scrubbing
 to a time colours every node with its status at that time, the failure links and decision
-markers move the scrubber, a truncated trace says so, and a 120-node, 25,000-tick trace renders
-within 2 s. Each page's screenshot is written under the test's temp folder."""
+markers move the scrubber, a truncated trace says so, a 120-node, 25,000-tick trace renders
+within 2 s, and the suite report links each trial to its viewer. Each page's screenshot is written under the test's temp folder."""
 
 from __future__ import annotations
 
@@ -11,10 +11,13 @@ import json
 import pytest
 
 from arch_bt.engine import read_trace
+from arch_bt.suite.report import build_report, write_report
 from arch_bt.viewer import write_viewer
 from arch_bt.viewer.synthetic import write_synthetic_trace
 from tests.browser import console_errors, open_page, start_browser
 from tests.test_engine_trace import trace_file  # noqa: F401 - the fixture: a fake episode
+from tests.test_suite_report_html import suite_out  # noqa: F401 - the fixture: a suite folder
+from tests.test_suite_runner import suite
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -137,3 +140,18 @@ def test_a_120_node_25000_tick_trace_renders_within_2_s_and_scrubs_fast(browser,
     assert not console_errors(browser)
     (tmp_path / "big_timing.json").write_text(json.dumps({"paint_ms": paint_ms, "wall_s": wall,
                                                           "scrub_ms": costs}))
+
+
+def test_the_suite_report_opens_each_trial_s_viewer(browser, suite_out, tmp_path):  # noqa: F811
+    out, recs = suite_out
+    rep = build_report(suite(trials=3), recs, ["leg_1", "leg_2"], out=out)
+    paths = write_report(out, rep)
+    open_page(browser, paths["html"], tmp_path / "report.png", ready="#trials")
+    assert len(css(browser, "#trials tr[data-trial]")) == 3
+    assert len(css(browser, "#failure-chart rect.seg")) == 2  # INSERT:jam, episode:error
+    link = css(browser, "#trials tr[data-trial='1'] a")[0]
+    assert link.text == "view"
+    link.click()
+    open_page(browser, out / rep["trial_table"][1]["viewer"], tmp_path / "trial_1.png")
+    assert len(css(browser, "#gantt rect.bar.o-failure")) == 1
+    assert not console_errors(browser)

@@ -4,22 +4,29 @@
 * Table 2 style: one row per object — SR of the trials that spawned it alone (``per_part``
   suites), % Grasped and % Inserted over every attempt on that object.
 * Failure reasons with counts, timing (wall, sim, sim/wall), and crashed trials.
+* One row per trial (seed, success, SPL, times, decisions, failures); ``report.html`` links each
+  to its trace viewer, written beside the trace (``traces/trial_NNNN.html``).
 """
 
 from __future__ import annotations
 
-import html
 import json
+import logging
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from arch_bt.suite.metrics import (TrialRecord, failure_counts, grasp_rate, insert_rate,
+from arch_bt.engine.trace import TraceError, read_trace
+from arch_bt.suite.metrics import (TrialRecord, failure_counts, grasp_rate, insert_rate, spl,
                                    success_rate, summarize)
+from arch_bt.suite import report_html
 from arch_bt.suite.runner import record_to_json, resolve_trace
 from arch_bt.suite.spec import SuiteSpec
 from arch_bt.engine.policies import is_privileged, policy_label
+
+
+log = logging.getLogger(__name__)
 
 
 def _pct(v: float | None) -> str:
@@ -39,6 +46,53 @@ def object_rows(suite: SuiteSpec, records: Sequence[TrialRecord],
                      "grasped": g, "grasp_attempts": gn, "inserted": ins,
                      "insert_attempts": n_ins})
     return rows
+
+
+def viewer_path(trace: Path) -> Path:
+    """Where a trial's trace viewer is written: beside its trace."""
+    return trace.with_suffix(".html")
+
+
+def trial_rows(records: Sequence[TrialRecord], out: Path | None) -> list[dict[str, Any]]:
+    """One row per trial; ``decisions`` from its trace's result line (None without a trace);
+    ``trace`` and ``viewer`` relative to ``out``."""
+    rows = []
+    for r in sorted(records, key=lambda r: r.trial):
+        path = resolve_trace(r, out)
+        decisions = None
+        if path is not None and path.is_file():
+            try:
+                t = read_trace(path)
+                decisions = (t.result or {}).get("decisions", len(t.of_type("decision")))
+            except TraceError as e:
+                log.warning("trial %d: %s", r.trial, e)
+        rel = Path(r.trace) if r.trace and not Path(r.trace).is_absolute() else None
+        rows.append({"trial": r.trial, "seed": r.seed, "success": r.success, "spl": spl([r]),
+                     "sim_s": r.sim_s, "wall_s": r.wall_s, "decisions": decisions,
+                     "failure_reasons": list(r.failure_reasons),
+                     "error": r.error.strip().splitlines()[-1] if r.error else None,
+                     "trace": str(rel) if rel else None,
+                     "viewer": str(viewer_path(rel)) if rel and decisions is not None else None})
+    return rows
+
+
+def write_trial_viewers(out: Path, report: dict[str, Any]) -> list[Path]:
+    """Write each trial's viewer beside its trace, unless one newer than the trace is there
+    (a resumed suite re-writes only what changed). A few milliseconds per trial."""
+    from arch_bt.viewer import write_viewer
+
+    written = []
+    for row in report.get("trial_table", []):
+        if not row.get("viewer"):
+            continue
+        trace, page = out / row["trace"], out / row["viewer"]
+        if page.is_file() and page.stat().st_mtime >= trace.stat().st_mtime:
+            continue
+        try:
+            written.append(write_viewer(trace, page))
+        except TraceError as e:
+            log.warning("trial %d: no viewer: %s", row["trial"], e)
+    return written
 
 
 def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequence[str],
@@ -69,6 +123,7 @@ def build_report(suite: SuiteSpec, records: Sequence[TrialRecord], parts: Sequen
         "pose_errors": pose_errors,
         "machine": machine or {},
         "trials": [record_to_json(r) for r in records],
+        "trial_table": trial_rows(records, Path(out) if out else None),
     }
 
 
@@ -127,24 +182,7 @@ def to_markdown(report: dict[str, Any]) -> str:
 
 
 def to_html(report: dict[str, Any]) -> str:
-    esc = html.escape
-    parts = ["<!doctype html><html><head><meta charset='utf-8'>",
-             f"<title>Suite {esc(report['suite']['name'])}</title>",
-             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;"
-             "margin-bottom:1.5em}td,th{border:1px solid #999;padding:4px 10px;text-align:right}"
-             "th{background:#eee}td:first-child,th:first-child{text-align:left}</style>",
-             "</head><body>", f"<h1>Suite {esc(report['suite']['name'])}</h1>",
-             f"<p>policy <b>{esc(str(report['suite']['policy'].get('label', report['suite']['policy']['name'])))}</b>, "
-             f"{report['suite']['trials']} trials, seed {report['suite']['seed']}, perception "
-             f"{'on' if report['suite']['perception'] else 'off (true poses)'}</p>"]
-    for title, rows in _tables(report):
-        parts.append(f"<h2>{esc(title)}</h2><table><tr>"
-                     + "".join(f"<th>{esc(c)}</th>" for c in rows[0]) + "</tr>")
-        for r in rows[1:]:
-            parts.append("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>")
-        parts.append("</table>")
-    parts.append("</body></html>")
-    return "\n".join(parts)
+    return report_html.to_html(report, _tables(report))
 
 
 def write_report(out: str | Path, report: dict[str, Any]) -> dict[str, Path]:
@@ -153,5 +191,6 @@ def write_report(out: str | Path, report: dict[str, Any]) -> dict[str, Path]:
     paths = {"json": out / "results.json", "md": out / "report.md", "html": out / "report.html"}
     paths["json"].write_text(json.dumps(report, indent=1))
     paths["md"].write_text(to_markdown(report))
+    write_trial_viewers(out, report)
     paths["html"].write_text(to_html(report))
     return paths
