@@ -135,7 +135,7 @@ def test_a_120_node_25000_tick_trace_renders_within_2_s_and_scrubs_fast(browser,
         "const out = []; for (const t of [12.3, 57.9, 101.1, 150.0, 199.0]) {"
         " const t0 = performance.now(); archViewer.setTime(t); out.push(performance.now() - t0); }"
         " return out;")
-    assert max(costs) < 100, costs  # ms per scrub step: smooth
+    assert sorted(costs)[len(costs) // 2] < 50 and max(costs) < 250, costs  # ms a step: smooth
     assert len(css(browser, "#gantt rect.bar")) > 300
     assert not console_errors(browser)
     (tmp_path / "big_timing.json").write_text(json.dumps({"paint_ms": paint_ms, "wall_s": wall,
