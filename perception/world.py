@@ -36,6 +36,7 @@ import enum
 import logging
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -142,9 +143,23 @@ class PerceptionWorld:
         self._seen: set[str] = set()  # parts the last refresh observed well
         self._last_check: dict[str, dict] = {}  # assembled parts: the last camera check
         self.frames = 0
+        self._first: tuple[Any, list[PoseEstimate]] | None = None  # the first frame, estimates
         #: world boxes of the fixed parts, which a free part may rest on
         self._fixed_boxes = [_box_of_fixed(task, n) for n in task.fixed_parts]
         self.refresh()
+
+    def first_frame_image(self) -> np.ndarray | None:
+        """The first camera frame beside the same frame with the first estimates drawn over it
+        ((H, 2W + 8, 3) uint8), for a trial's viewer; None before any frame."""
+        if self._first is None:
+            return None
+        from arch_bt.imageio import hstack
+        from perception.draw import draw_estimates
+
+        obs, estimates = self._first
+        overlay = draw_estimates(obs.rgb, obs.intrinsics, obs.world_from_camera, estimates,
+                                 self.estimator.models)
+        return hstack([obs.rgb, overlay])
 
     # ------------------------------------------------------------------ bookkeeping
     def _now(self) -> float:
@@ -205,6 +220,8 @@ class PerceptionWorld:
         self.frames += 1
         now = self._now()
         raw = {n: self.estimator.estimate(obs, n) for n in todo}
+        if self._first is None:
+            self._first = (obs, list(raw.values()))
         bodies = self._support_bodies(raw)
         for n in todo:
             e = self._on_support(raw[n], bodies)

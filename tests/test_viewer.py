@@ -8,6 +8,7 @@ import io
 import json
 import re
 
+import numpy as np
 import pytest
 
 from arch_bt.cli import main
@@ -228,3 +229,27 @@ def test_cli_follow_once_draws_the_tree_and_refuses_an_unknown_schema(trace_file
     assert main(["trace", "follow", str(bad), "--once"]) == 2
     assert "unknown trace schema 'arch-bt/trace/9'" in capsys.readouterr().err
     assert main(["trace", "follow", str(tmp_path / "none.jsonl"), "--once"]) == 2
+
+
+@pytest.mark.sim
+def test_a_perception_trial_writes_its_first_camera_frame_for_the_viewer(trace_file):  # noqa: F811
+    from arch_bt.imageio import read_png_size
+    from arch_bt.suite.episode import write_start_image
+    from perception.world import PerceptionWorld
+    from tests.test_perception_in_the_loop import _beam
+
+    task, scene = _beam()
+    try:
+        world = PerceptionWorld(scene.backend, task)
+        first = world.first_frame_image()
+        world.refresh()  # a later frame does not replace the first
+        assert np.array_equal(world.first_frame_image(), first)
+        write_start_image(world, trace_file.with_suffix(".png"))
+    finally:
+        scene.close()
+    h, w = first.shape[:2]
+    half = (w - 8) // 2  # camera | the same frame with the estimates drawn over it
+    assert first.shape[2] == 3 and w == 2 * half + 8
+    assert not np.array_equal(first[:, :half], first[:, half + 8:])
+    assert read_png_size(trace_file.with_suffix(".png")) == (w, h)
+    assert build_model(read_trace(trace_file), trace_file).image.startswith("data:image/png")

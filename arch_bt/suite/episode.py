@@ -92,7 +92,8 @@ def default_skills(insert: str = "learned"):
 
 
 def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
-    """Run trial ``i`` of ``suite``; its trace goes to ``out/traces/trial_NNNN.jsonl``."""
+    """Run trial ``i`` of ``suite``; its trace goes to ``out/traces/trial_NNNN.jsonl`` (with
+    perception, the camera's first frame to ``trial_NNNN.png`` beside it)."""
     from arch_bt.backends.scene import build_scene
     from arch_bt.engine import Engine, EngineContext, EventBus, Clock, TraceWriter, make_policy
     from arch_bt.engine import read_trace, run_episode
@@ -120,6 +121,7 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
             from perception.world import PerceptionWorld
 
             base_world: Any = PerceptionWorld(be, task)
+            write_start_image(base_world, trace_path.with_suffix(".png"))
         else:
             base_world = GroundTruthWorld(be)
         world = NoisyWorld(base_world, rnd.pose_noise, np.random.default_rng(seed + 7919), task,
@@ -197,6 +199,19 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
         )
     finally:
         scene.close()
+
+
+def write_start_image(world: Any, path: Path) -> None:
+    """The camera's first frame and the first pose estimates drawn over it, beside the trace
+    (``arch trace view`` shows it); about 0.1 s. A picture never fails a trial."""
+    from arch_bt.imageio import write_png
+
+    try:
+        img = world.first_frame_image()
+        if img is not None:
+            write_png(path, img)
+    except Exception:  # noqa: BLE001 - logged; the trial goes on without its picture
+        log.warning("no start image for %s", path, exc_info=True)
 
 
 def truly_assembled(task: Any, backend: Any) -> set[str]:
