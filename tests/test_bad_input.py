@@ -157,7 +157,7 @@ def test_a_learned_policy_with_a_bad_option_value_is_refused_at_load(tmp_path, c
 # ---------------------------------------------------------------- 4, 5, 9: the commands
 
 def test_trace_commands_given_a_directory_answer_in_one_line(tmp_path, capsys):
-    for cmd in ("show", "summary"):
+    for cmd in ("show", "summary", "view"):
         err = _refusal(tmp_path, capsys, "trace", cmd, tmp_path)
         assert "is a directory" in err and len(err.strip().splitlines()) == 1
 
@@ -187,7 +187,8 @@ def test_the_summary_of_an_incomplete_trace_says_it_has_no_result():
 
 @pytest.mark.parametrize("argv", [
     ["task", "validate"], ["task", "show"], ["tree", "validate"], ["tree", "show"],
-    ["trace", "show"], ["trace", "summary"], ["demo", "show"], ["run"],
+    ["trace", "show"], ["trace", "summary"], ["trace", "view"], ["trace", "follow", "--once"],
+    ["demo", "show"], ["run"],
 ])
 @pytest.mark.parametrize("given", ["directory", "missing", "empty"])
 def test_every_file_command_refuses_a_directory_a_missing_or_an_empty_file(tmp_path, capsys,

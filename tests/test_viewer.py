@@ -109,8 +109,8 @@ def test_an_older_trace_without_state_lines_or_goals_plots_its_snapshots(trace_f
 
 def test_a_truncated_trace_gives_an_incomplete_model_with_an_open_primitive(trace_file, tmp_path):  # noqa: F811
     text = trace_file.read_text()
-    cut_at = text.index('"type":"primitive_start"', len(text) // 2)
-    cut_at = text.index("\n", text.index('"type":"state"', cut_at)) + 20  # mid-line, a primitive open
+    start = text.index('"type":"primitive_start"', len(text) // 2)
+    cut_at = text.index("\n", start) + 20  # mid-line (its snapshot), while a primitive runs
     cut = tmp_path / "cut.jsonl"
     cut.write_text(text[:cut_at])
     model = build_model(read_trace(cut), cut)

@@ -113,8 +113,9 @@ def test_failure_links_and_decision_markers_move_the_scrubber(browser, trace_fil
 
 def test_a_truncated_trace_says_it_is_incomplete(browser, trace_file, tmp_path):  # noqa: F811
     text = trace_file.read_text()
+    start = text.index('"type":"primitive_start"', len(text) // 2)
     cut = tmp_path / "cut.jsonl"
-    cut.write_text(text[: len(text) * 2 // 3])
+    cut.write_text(text[: text.index("\n", start) + 20])  # mid-line, while a primitive runs
     page = write_viewer(cut, tmp_path / "cut.html")
     open_page(browser, page, tmp_path / "cut.png")
     banner = css(browser, "#banner")[0]

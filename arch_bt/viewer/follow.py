@@ -56,6 +56,9 @@ class TraceTail:
                 chunk = f.read()
         except FileNotFoundError:
             return 0
+        except IsADirectoryError:
+            raise TraceError(f"{self.path}: is a directory; expected a trace file (JSONL; a "
+                             "suite's are under its traces/)") from None
         except OSError as e:
             raise TraceError(f"{self.path}: cannot read the trace ({e.strerror or e})") from None
         self._offset += len(chunk)
@@ -190,6 +193,9 @@ def follow(path: Path, *, once: bool = False, interval: float = 0.5, timeout: fl
     first = True
     while True:
         new = tail.poll()
+        if once and tail.header is None:
+            raise TraceError(f"{path}: empty; no header line yet (is the trial starting? "
+                             "follow it without --once)")
         if new or first:
             frame = render(tail)
             stream.write(("\x1b[H\x1b[2J" if tty else ("" if first else "\n" + "-" * 40 + "\n"))
