@@ -253,3 +253,9 @@ def test_a_perception_trial_writes_its_first_camera_frame_for_the_viewer(trace_f
     assert not np.array_equal(first[:, :half], first[:, half + 8:])
     assert read_png_size(trace_file.with_suffix(".png")) == (w, h)
     assert build_model(read_trace(trace_file), trace_file).image.startswith("data:image/png")
+
+
+def test_a_non_finite_number_in_the_model_is_written_as_null(trace_file):  # noqa: F811
+    model = build_model(read_trace(trace_file), trace_file)
+    model.faults.append({"kind": "odd", "t": float("nan")})
+    assert embedded_model(render_html(model))["faults"][-1] == {"kind": "odd", "t": None}

@@ -6,8 +6,10 @@ from __future__ import annotations
 import html
 import json
 import logging
+import math
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from arch_bt.engine.trace import read_trace
 from arch_bt.viewer.model import ViewerModel, build_model
@@ -24,8 +26,22 @@ def template() -> str:
 def model_json(model: ViewerModel) -> str:
     """The model as JSON safe inside a ``<script>`` element: every ``<`` is escaped (``\\u003c``
     is the same string to JSON), so no text from a trace can close or open an element."""
-    text = json.dumps(model.to_json(), separators=(",", ":"), allow_nan=False, default=str)
+    data = model.to_json()
+    try:
+        text = json.dumps(data, separators=(",", ":"), allow_nan=False, default=str)
+    except ValueError:  # a NaN or infinity somewhere: JSON.parse takes neither
+        text = json.dumps(_finite(data), separators=(",", ":"), allow_nan=False, default=str)
     return text.replace("<", "\\u003c")
+
+
+def _finite(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    return v
 
 
 def render_html(model: ViewerModel) -> str:
