@@ -332,3 +332,15 @@ def test_a_library_refuses_what_is_not_a_kind():
     with pytest.raises(GeometryError, match="already registered"):
         CadLibrary({}).extended([k, k], "plug-in 'y'")
     assert plugin_kinds  # the public entry of plug-in loading
+
+
+def test_a_hole_filled_by_a_hull_is_refused_at_load(meshes):
+    f = _task(meshes, BLOCK.replace("units: mm}", "units: mm, collision: convex_hull}") + """\
+        peg:
+          cad: {kind: mesh, file: peg.obj, units: mm}
+          sites: {tip: {xyz: [0, 0, -0.04]}, grasp: {xyz: [0, 0, 0.02]}}
+          spawn: {orientations: [upright]}
+          goal: {receptacle: block, site: hole, depth: 0.03, clearance_mm: 1.0}
+        """)
+    msg = _issues(f)["parts.peg.goal.site"]
+    assert "is filled in its collision shape" in msg and "collision: decompose" in msg

@@ -59,6 +59,19 @@ def hull_volume(points: np.ndarray) -> float:
     return float(ConvexHull(np.asarray(points, float)).volume)
 
 
+def points_inside(pieces: tuple[np.ndarray, ...] | list[np.ndarray], points: np.ndarray,
+                  margin: float = 0.0) -> np.ndarray:
+    """(N,) True where a point lies inside some convex piece by more than ``margin`` (m)."""
+    from scipy.spatial import ConvexHull
+
+    pts = np.asarray(points, float).reshape(-1, 3)
+    out = np.zeros(len(pts), bool)
+    for piece in pieces:
+        eq = ConvexHull(np.asarray(piece, float)).equations  # (F, 4): n . x + d <= 0 inside
+        out |= np.all(pts @ eq[:, :3].T + eq[:, 3] < -margin, axis=1)
+    return out
+
+
 def is_convex(mesh: TriMesh) -> bool:
     """True when the closed mesh fills its convex hull (within :data:`CONVEX_TOLERANCE`)."""
     return mesh.volume() >= (1.0 - CONVEX_TOLERANCE) * hull_volume(mesh.vertices)
@@ -132,4 +145,4 @@ def decompose_mesh(mesh: TriMesh, name: str = "mesh", threshold: float = THRESHO
 
 
 __all__ = ["CACHE_ENV", "Decomposition", "THRESHOLD", "VOLUME_TOLERANCE", "cache_dir",
-           "decompose_mesh", "hull_volume", "is_convex"]
+           "decompose_mesh", "hull_volume", "is_convex", "points_inside"]

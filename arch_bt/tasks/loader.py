@@ -68,6 +68,8 @@ REQUIRED_SITES = {
 }
 #: (m) a part smaller than this in every direction is refused: a unit mistake, most likely
 MIN_PART_SIZE = 0.002
+#: (m) the hole probe keeps this far from the opening and the goal depth
+PROBE_MARGIN = 0.001
 
 
 @dataclass
@@ -555,6 +557,7 @@ class _Loader:
             if not d.fixed:
                 self._check_site(d)
                 self._check_clearance(d)
+                self._probe_hole(d)
         for n in self.drafts:
             resolve(n)
         return poses
@@ -580,6 +583,42 @@ class _Loader:
                         f"part {rec.name!r} ({rec.kind}) has no site {d.site!r}; its sites: "
                         f"{have}")
             d.site = None
+
+    def _probe_hole(self, d: _Draft) -> None:
+        """A part that goes *into* its receptacle (not one with a ``socket`` sliding onto it)
+        must fit the receptacle's collision pieces at its goal: points the part occupies there,
+        below the goal site and above the goal depth (each piece's axis along the site's z),
+        must be free of the receptacle's pieces. A hole filled by a convex hull or a poor
+        decomposition is refused here, not found as a jam in the simulator."""
+        rec = self.drafts.get(d.receptacle) if d.receptacle is not None else None
+        if (rec is None or rec.geometry is None or d.geometry is None or d.site is None
+                or d.depth is None or d.yaw_deg is None or "socket" in d.geometry.sites
+                or d.site not in rec.geometry.sites or rec.geometry.static_trimesh
+                or d.depth <= 2 * PROBE_MARGIN):
+            return
+        from arch_bt.cad.convex import points_inside
+
+        site = rec.geometry.sites[d.site]
+        yaw = Pose.from_xyz_rpy((0.0, 0.0, 0.0), (0.0, 0.0, np.radians(d.yaw_deg)))
+        rel = yaw @ Pose((0.0, 0.0, -float(d.depth))) @ d.geometry.sites["tip"].inverse()
+        zs = np.linspace(-d.depth + PROBE_MARGIN, -PROBE_MARGIN, 12)  # site frame, in the hole
+        for piece in d.geometry.collision:
+            local = rel.transform_points(piece)  # the piece at its goal, in the site frame
+            c = local.mean(axis=0)
+            pts = np.column_stack([np.full_like(zs, c[0]), np.full_like(zs, c[1]), zs])
+            pts = pts[points_inside([local], pts, margin=PROBE_MARGIN / 2)]
+            if not len(pts):
+                continue  # this piece stays above the opening
+            blocked = points_inside(rec.geometry.collision, site.transform_points(pts),
+                                    margin=PROBE_MARGIN / 2)
+            if blocked.any():
+                z = -float(pts[int(np.argmax(blocked)), 2])
+                d.sec.error(("goal", "site"),
+                            f"the hole at {rec.name!r} site {d.site!r} is filled in its "
+                            f"collision shape ({z * 1000:.1f} mm below the site, where "
+                            f"{d.name!r} goes): a convex hull over a hole? give the mesh "
+                            "collision: decompose (or auto)")
+                return
 
     def _check_clearance(self, d: _Draft) -> None:
         """INSERT needs the joint's clearance: a CAD parameter of one side, or stated."""
