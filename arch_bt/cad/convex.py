@@ -59,15 +59,20 @@ def hull_volume(points: np.ndarray) -> float:
     return float(ConvexHull(np.asarray(points, float)).volume)
 
 
-def points_inside(pieces: tuple[np.ndarray, ...] | list[np.ndarray], points: np.ndarray,
-                  margin: float = 0.0) -> np.ndarray:
-    """(N,) True where a point lies inside some convex piece by more than ``margin`` (m)."""
+def hull_equations(pieces: tuple[np.ndarray, ...] | list[np.ndarray]) -> list[np.ndarray]:
+    """Each convex piece's facet planes, (F, 4) with n . x + d <= 0 inside."""
     from scipy.spatial import ConvexHull
 
+    return [ConvexHull(np.asarray(piece, float)).equations for piece in pieces]
+
+
+def points_inside(pieces: tuple[np.ndarray, ...] | list[np.ndarray], points: np.ndarray,
+                  margin: float = 0.0, equations: list[np.ndarray] | None = None) -> np.ndarray:
+    """(N,) True where a point lies inside some convex piece by more than ``margin`` (m);
+    ``equations``: the pieces' :func:`hull_equations`, when already computed."""
     pts = np.asarray(points, float).reshape(-1, 3)
     out = np.zeros(len(pts), bool)
-    for piece in pieces:
-        eq = ConvexHull(np.asarray(piece, float)).equations  # (F, 4): n . x + d <= 0 inside
+    for eq in equations if equations is not None else hull_equations(pieces):
         out |= np.all(pts @ eq[:, :3].T + eq[:, 3] < -margin, axis=1)
     return out
 
@@ -145,4 +150,4 @@ def decompose_mesh(mesh: TriMesh, name: str = "mesh", threshold: float = THRESHO
 
 
 __all__ = ["CACHE_ENV", "Decomposition", "THRESHOLD", "VOLUME_TOLERANCE", "cache_dir",
-           "decompose_mesh", "hull_volume", "is_convex", "points_inside"]
+           "decompose_mesh", "hull_equations", "hull_volume", "is_convex", "points_inside"]

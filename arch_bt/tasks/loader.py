@@ -122,6 +122,7 @@ class _Loader:
         self.doc, self.base_dir, self.issues, self.cad = doc, base_dir, issues, cad
         self.workcell: WorkcellConfig | None = None
         self.drafts: dict[str, _Draft] = {}
+        self._hulls: dict[str, list[np.ndarray]] = {}  # receptacle -> its pieces' planes
 
     # --- top level -------------------------------------------------------------------------
     def run(self) -> TaskSpec | None:
@@ -596,8 +597,10 @@ class _Loader:
                 or d.site not in rec.geometry.sites or rec.geometry.static_trimesh
                 or d.depth <= 2 * PROBE_MARGIN):
             return
-        from arch_bt.cad.convex import points_inside
+        from arch_bt.cad.convex import hull_equations, points_inside
 
+        if rec.name not in self._hulls:
+            self._hulls[rec.name] = hull_equations(rec.geometry.collision)
         site = rec.geometry.sites[d.site]
         yaw = Pose.from_xyz_rpy((0.0, 0.0, 0.0), (0.0, 0.0, np.radians(d.yaw_deg)))
         rel = yaw @ Pose((0.0, 0.0, -float(d.depth))) @ d.geometry.sites["tip"].inverse()
@@ -610,7 +613,7 @@ class _Loader:
             if not len(pts):
                 continue  # this piece stays above the opening
             blocked = points_inside(rec.geometry.collision, site.transform_points(pts),
-                                    margin=PROBE_MARGIN / 2)
+                                    margin=PROBE_MARGIN / 2, equations=self._hulls[rec.name])
             if blocked.any():
                 z = -float(pts[int(np.argmax(blocked)), 2])
                 d.sec.error(("goal", "site"),
