@@ -356,6 +356,8 @@ def _run_args(p: argparse.ArgumentParser) -> None:
                    help="skip trials already finished in --out by the same suite, files and "
                         "code (others are re-run)")
     p.add_argument("--trials", type=int, default=None, help="override the suite's trial count")
+    p.add_argument("--seed", type=int, default=None,
+                   help="override the suite's first seed (e.g. to extend a run on new seeds)")
     p.add_argument("--check", action="store_true",
                    help="only load and validate the suite, its task, tree, policy options and "
                         "checkpoints (exit 0, or 2 with every problem); run nothing")
@@ -383,6 +385,8 @@ def _run_suite(args: argparse.Namespace) -> int:
             print("--trials must be at least 1", file=sys.stderr)
             return EXIT_CONFIG
         suite = dataclasses.replace(suite, trials=args.trials)
+    if args.seed is not None:
+        suite = dataclasses.replace(suite, seed=args.seed)
     if args.workers < 1:
         print("--workers must be at least 1", file=sys.stderr)
         return EXIT_CONFIG

@@ -129,6 +129,25 @@ def main(argv=None) -> int:
     work = args.work or ROOT / "runs" / "arbiter_sr" / base["name"]
     seeds = list(range(int(base["seed"]), int(base["seed"]) + args.trials))
     rows, by_variant = [], {}
+    command = "python bench/arbiter_sr.py " + " ".join(sys.argv[1:] if argv is None else argv)
+
+    def write() -> None:  # after every variant: a stopped run keeps what it measured
+        ref = by_variant.get(SHIPPED)
+        for row in rows:
+            if ref is None or row["variant"] == SHIPPED:
+                continue
+            mine = by_variant[row["variant"]]
+            a = sum(1 for s in seeds if mine[s]["success"] and not ref[s]["success"])
+            b = sum(1 for s in seeds if ref[s]["success"] and not mine[s]["success"])
+            row["vs_shipped"] = {"variant_only": a, "shipped_only": b,
+                                 "mcnemar_p": round(mcnemar_p(a, b), 4)}
+        out = {"suite": str(args.suite), "config": str(args.config),
+               "data": [str(p) for p in args.data], "seeds": [seeds[0], seeds[-1]],
+               "trials": args.trials, "command": command, "machine": machine_info(),
+               "variants_requested": list(args.variants), "rows": rows}
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1))
+
     for name in args.variants:
         v = known[name]
         t0 = time.perf_counter()
@@ -157,23 +176,8 @@ def main(argv=None) -> int:
                      **info, **_summary([trials[s] for s in seeds]),
                      "wall_s": round(time.perf_counter() - t0, 1)})
         print(f"{v.name}: {rows[-1]['successes']}/{len(seeds)}", flush=True)
-    if SHIPPED in by_variant:
-        ref = by_variant[SHIPPED]
-        for row in rows:
-            if row["variant"] == SHIPPED:
-                continue
-            mine = by_variant[row["variant"]]
-            a = sum(1 for s in seeds if mine[s]["success"] and not ref[s]["success"])
-            b = sum(1 for s in seeds if ref[s]["success"] and not mine[s]["success"])
-            row["vs_shipped"] = {"variant_only": a, "shipped_only": b,
-                                 "mcnemar_p": round(mcnemar_p(a, b), 4)}
-    out = {"suite": str(args.suite), "config": str(args.config),
-           "data": [str(p) for p in args.data], "seeds": [seeds[0], seeds[-1]],
-           "trials": args.trials, "command": "python bench/arbiter_sr.py " + " ".join(
-               sys.argv[1:] if argv is None else argv),
-           "machine": machine_info(), "rows": rows}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=1))
+        write()
+    write()
     print(f"wrote {args.out}")
     return 0
 
