@@ -23,6 +23,9 @@ def test_one_beam_trial_with_the_shipped_dit_arbiter_and_perception(tmp_path):
     rec = run_trial(suite, 0, tmp_path)
     trace = read_trace(rec.trace)
     assert trace.header["policy"] == "dit" and trace.header["world"] == "perception"
+    (verdict,) = trace.of_type("verdict")  # the ground-truth score, in the trace itself
+    assert verdict["success"] == rec.success
+    assert verdict["truly_assembled"] == rec.extra["truly_assembled"]
     decisions = trace.of_type("decision")
     assert decisions and all(d["policy"] == "dit" for d in decisions)
     for d in decisions:

@@ -259,3 +259,17 @@ def test_a_non_finite_number_in_the_model_is_written_as_null(trace_file):  # noq
     model = build_model(read_trace(trace_file), trace_file)
     model.faults.append({"kind": "odd", "t": float("nan")})
     assert embedded_model(render_html(model))["faults"][-1] == {"kind": "odd", "t": None}
+
+
+def test_a_trial_scored_failed_says_so_beside_the_robots_success(trace_file, tmp_path):  # noqa: F811
+    recs = _lines(trace_file)
+    assert any(r.get("type") == "result" for r in recs)
+    verdict = {"type": "verdict", "success": False, "truly_assembled": ["leg_1"],
+               "not_assembled": ["leg_2"], "scored_by": "ground truth (suite scorer)"}
+    scored = _write(tmp_path / "scored.jsonl", recs + [verdict])
+    model = build_model(read_trace(scored), scored)
+    assert model.verdict["not_assembled"] == ["leg_2"]
+    assert build_model(read_trace(trace_file), trace_file).verdict is None  # none written
+    page = render_html(model)
+    assert embedded_model(page)["verdict"]["success"] is False
+    assert "SCORED FAILED" in page  # the badge's text is in the page's script

@@ -155,14 +155,17 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
                                  seed=seed, suite=suite.name, trial=i, observers=observers,
                                  placements={n: p.orientation for n, p in scene.placements.items()})
             writer.write({"type": "faults", "events": backend.log.events + world.log.events})
+            # Scored against ground truth, whatever the robot believed: with perception a
+            # booked insertion rests on an estimate, and physics may have moved a part after
+            # its booking. The verdict goes into the trace, so that a trace read alone says it.
+            truly = truly_assembled(task, be)
+            short = [p for p in task.movable_parts if p not in truly]
+            ok = result.ok and not short
+            writer.write({"type": "verdict", "success": ok, "truly_assembled": sorted(truly),
+                          "not_assembled": short, "scored_by": "ground truth (suite scorer)"})
         finally:
             writer.close()
         trace = read_trace(trace_path)
-        # Scored against ground truth, whatever the robot believed: with perception a booked
-        # insertion rests on an estimate, and physics may have moved a part after its booking.
-        truly = truly_assembled(task, be)
-        short = [p for p in task.movable_parts if p not in truly]
-        ok = result.ok and not short
         verdict = () if ok or not result.ok else (
             "not_assembled: booked done but truly out of tolerance: " + ", ".join(short),)
         shortest = task.total_shortest_path_length(

@@ -117,6 +117,8 @@ class ViewerModel:
     faults: list[dict[str, Any]]
     image: str | None = None  # data: URI of the camera image at the start
     notes: list[str] = field(default_factory=list)
+    #: the suite's ground-truth score of the trial (a ``verdict`` line), when it has one
+    verdict: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -386,4 +388,5 @@ def build_model(trace: Trace, source: str | Path | None = None,
         transitions=transitions, messages=messages, bars=bars, decisions=decisions,
         series=series, series_source=source_kind, distances=_distances(trace),
         failures=failures, faults=faults, image=image_uri(img) if img is not None else None,
-        notes=notes)
+        notes=notes, verdict=next((r for r in reversed(trace.records)
+                                   if r.get("type") == "verdict"), None))
