@@ -343,4 +343,4 @@ def test_a_hole_filled_by_a_hull_is_refused_at_load(meshes):
           goal: {receptacle: block, site: hole, depth: 0.03, clearance_mm: 1.0}
         """)
     msg = _issues(f)["parts.peg.goal.site"]
-    assert "is filled in its collision shape" in msg and "collision: decompose" in msg
+    assert "overlaps 'block'" in msg and "the hole is filled" in msg and "decompose" in msg

@@ -16,6 +16,7 @@ import numpy as np
 from arch_bt.cad.mesh import TriMesh
 from arch_bt.cad.part import PartGeometry
 from arch_bt.errors import GeometryError, MeshFileError
+from arch_bt.geometry import Pose
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +36,7 @@ def load_mesh_file(
     scale: float = 1.0,
     name: str | None = None,
     collision: str = "auto",
+    frame: Pose | None = None,
 ) -> PartGeometry:
     """Read an OBJ or STL mesh, scale it to metres and wrap it as a part.
 
@@ -43,6 +45,9 @@ def load_mesh_file(
     "convex_hull" (one piece, all vertices: the simulator takes their hull, filling any hole),
     "convex_groups" (one hull per OBJ ``o``/``g`` group), "static_trimesh" (collide as the mesh
     itself; only valid for fixed bodies).
+
+    frame: the part frame in the (scaled) file's coordinates; the vertices are expressed in it
+    (default: the file's own frame).
     """
     p = Path(path)
     if collision not in COLLISION_MODES:
@@ -62,6 +67,8 @@ def load_mesh_file(
     if len(faces) == 0:
         raise MeshFileError(p, "no faces")
     verts = verts * float(scale)
+    if frame is not None:
+        verts = frame.inverse().transform_points(verts)
     verts, faces, keep = _merge_vertices(verts, faces)
     groups = groups[keep]
     mesh = TriMesh(verts, faces)

@@ -243,3 +243,24 @@ def section_extent(mesh: TriMesh, frame: Pose, axis: int = 0) -> float | None:
     if not len(p):
         return None
     return float(p[:, axis].max() - p[:, axis].min())
+
+
+def points_in_mesh(mesh: TriMesh, points: np.ndarray) -> np.ndarray:
+    """(N,) True for the points inside a closed mesh (ray parity: crossings of a ray in a fixed,
+    generic direction)."""
+    tri = np.asarray(mesh.vertices)[np.asarray(mesh.faces)]  # (F, 3, 3)
+    d = np.array([0.9351, 0.2937, 0.1983])  # generic: no edge or face is parallel to it
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    h = np.cross(d, e2)
+    a = np.einsum("ij,ij->i", e1, h)
+    ok = np.abs(a) > 1e-18
+    inv = np.where(ok, 1.0 / np.where(ok, a, 1.0), 0.0)
+    out = np.zeros(len(points), bool)
+    for k, p in enumerate(np.asarray(points, float).reshape(-1, 3)):
+        s = p - tri[:, 0]
+        u = inv * np.einsum("ij,ij->i", s, h)
+        q = np.cross(s, e1)
+        v = inv * (q @ d)
+        t = inv * np.einsum("ij,ij->i", e2, q)
+        out[k] = np.count_nonzero(ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)) % 2 == 1
+    return out

@@ -102,19 +102,53 @@ def _pos(default: float, doc: str = "", hi: float | None = None) -> ParamSpec:
 
 
 def _mesh_builder(file: str, scale: float | None, units: str | None, collision: str,
-                  base_dir: Path | None) -> PartGeometry:
-    path = Path(file)
+                  origin: list | None, rpy_deg: list | None, base_dir: Path | None
+                  ) -> PartGeometry:
+    path = Path(expand_path(file))
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
     factor = UNITS[units] if units is not None else scale
     assert factor is not None  # _mesh_problems: exactly one of scale and units
-    return load_mesh_file(path, scale=factor, collision=collision)
+    frame = None
+    if origin is not None or rpy_deg is not None:
+        import numpy as np
+
+        from arch_bt.geometry import Pose
+
+        o = np.asarray(origin if origin is not None else (0.0, 0.0, 0.0), float) * factor
+        frame = Pose.from_xyz_rpy(tuple(o), tuple(np.radians(rpy_deg or (0.0, 0.0, 0.0))))
+    return load_mesh_file(path, scale=factor, collision=collision, frame=frame)
+
+
+def expand_path(file: str) -> str:
+    """``$VAR`` / ``${VAR}`` in a file parameter, from the environment (a folder given on the
+    command line: ``FMB_CAD=../shared/fmb_cad arch run ...``); an unset one is an error."""
+    import os
+    import re
+
+    missing = [m for m in re.findall(r"\$\{?([A-Za-z_][A-Za-z0-9_]*)\}?", file)
+               if m not in os.environ]
+    if missing:
+        raise GeometryError(f"file {file!r}: environment variable {missing[0]} is not set (set "
+                            f"it to the folder, e.g. {missing[0]}=path/to/meshes arch ...)")
+    return os.path.expandvars(file)
+
+
+def _vector_problem(key: str, value: Any) -> list[str]:
+    if value is None:
+        return []
+    if (not isinstance(value, (list, tuple)) or len(value) != 3 or not all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) for c in value)):
+        return [f"{key}: expected [x, y, z] (three numbers), got {value!r}"]
+    return []
 
 
 def _mesh_problems(params: Mapping[str, Any]) -> list[str]:
+    vec = _vector_problem("origin", params.get("origin")) + _vector_problem(
+        "rpy_deg", params.get("rpy_deg"))
     given = [k for k in ("scale", "units") if k in params]
     if len(given) == 1:
-        return []
+        return vec
     if not given:
         return ["units: missing: a mesh file has no units; give units (one of "
                 f"{', '.join(UNITS)}) or scale (metres per file unit, 0.001 for mm)"]
@@ -222,6 +256,10 @@ def default_kinds() -> dict[str, CadKind]:
                                    doc="metres per file unit (or give units)"),
                 "collision": ParamSpec(str, "auto", choices=COLLISION_MODES,
                                        doc="auto: one hull if convex, else CoACD pieces"),
+                "origin": ParamSpec(list, None, doc="[x, y, z] in file units: the file's "
+                                                    "point that is the part frame's origin"),
+                "rpy_deg": ParamSpec(list, None, doc="[r, p, y]: the part frame's axes in the "
+                                                     "file's (e.g. [0, 180, 0]: file +z down)"),
             },
             "an imported OBJ/STL mesh; declare its sites (tip, grasp, hole_*) in the task "
             "file",
@@ -346,7 +384,7 @@ class PartFactory:
         if spec.uses_files:
             bd = Path(base_dir).resolve() if base_dir is not None else None
             full["base_dir"] = bd
-            f = Path(full["file"])
+            f = Path(expand_path(full["file"]))
             path = f if f.is_absolute() or bd is None else bd / f
             mtime = path.stat().st_mtime_ns if path.is_file() else None
             key += (str(path.resolve()), mtime)

@@ -68,8 +68,10 @@ REQUIRED_SITES = {
 }
 #: (m) a part smaller than this in every direction is refused: a unit mistake, most likely
 MIN_PART_SIZE = 0.002
-#: (m) the hole probe keeps this far from the opening and the goal depth
+#: (m) the hole probe keeps this far from the opening and the goal depth (and a quarter of it
+#: from the surfaces of both parts: tessellations differ)
 PROBE_MARGIN = 0.001
+PROBE_GRID = 9  # probe points per piece and horizontal axis
 
 
 @dataclass
@@ -587,40 +589,48 @@ class _Loader:
 
     def _probe_hole(self, d: _Draft) -> None:
         """A part that goes *into* its receptacle (not one with a ``socket`` sliding onto it)
-        must fit the receptacle's collision pieces at its goal: points the part occupies there,
-        below the goal site and above the goal depth (each piece's axis along the site's z),
-        must be free of the receptacle's pieces. A hole filled by a convex hull or a poor
+        must fit the receptacle's collision pieces at its goal: points the part occupies there
+        (a grid through each of its pieces), below the goal site and above the goal depth, must
+        be free of the receptacle's pieces. A hole filled by a convex hull or a poor
         decomposition is refused here, not found as a jam in the simulator."""
         rec = self.drafts.get(d.receptacle) if d.receptacle is not None else None
         if (rec is None or rec.geometry is None or d.geometry is None or d.site is None
                 or d.depth is None or d.yaw_deg is None or "socket" in d.geometry.sites
-                or d.site not in rec.geometry.sites or rec.geometry.static_trimesh
-                or d.depth <= 2 * PROBE_MARGIN):
+                or d.site not in rec.geometry.sites or d.depth <= 2 * PROBE_MARGIN):
             return
         from arch_bt.cad.convex import hull_equations, points_inside
 
-        if rec.name not in self._hulls:
+        if rec.name not in self._hulls and not rec.geometry.static_trimesh:
             self._hulls[rec.name] = hull_equations(rec.geometry.collision)
         site = rec.geometry.sites[d.site]
         yaw = Pose.from_xyz_rpy((0.0, 0.0, 0.0), (0.0, 0.0, np.radians(d.yaw_deg)))
         rel = yaw @ Pose((0.0, 0.0, -float(d.depth))) @ d.geometry.sites["tip"].inverse()
-        zs = np.linspace(-d.depth + PROBE_MARGIN, -PROBE_MARGIN, 12)  # site frame, in the hole
         for piece in d.geometry.collision:
             local = rel.transform_points(piece)  # the piece at its goal, in the site frame
-            c = local.mean(axis=0)
-            pts = np.column_stack([np.full_like(zs, c[0]), np.full_like(zs, c[1]), zs])
-            pts = pts[points_inside([local], pts, margin=PROBE_MARGIN / 2)]
-            if not len(pts):
+            lo, hi = local.min(axis=0), local.max(axis=0)
+            z0, z1 = max(lo[2], -d.depth) + PROBE_MARGIN, min(hi[2], 0.0) - PROBE_MARGIN
+            if z1 <= z0:
                 continue  # this piece stays above the opening
-            blocked = points_inside(rec.geometry.collision, site.transform_points(pts),
-                                    margin=PROBE_MARGIN / 2, equations=self._hulls[rec.name])
+            g = [np.linspace(lo[k], hi[k], PROBE_GRID) for k in (0, 1)]
+            pts = np.array(np.meshgrid(g[0], g[1], np.linspace(z0, z1, 4))).reshape(3, -1).T
+            pts = pts[points_inside([local], pts, margin=PROBE_MARGIN / 4)]  # the part's own
+            if not len(pts):
+                continue
+            at = site.transform_points(pts)
+            if rec.geometry.static_trimesh:  # it collides as its mesh
+                from arch_bt.cad.mesh import points_in_mesh
+
+                blocked = points_in_mesh(rec.geometry.visual_mesh(), at)
+            else:
+                blocked = points_inside(rec.geometry.collision, at, margin=PROBE_MARGIN / 4,
+                                        equations=self._hulls[rec.name])
             if blocked.any():
                 z = -float(pts[int(np.argmax(blocked)), 2])
                 d.sec.error(("goal", "site"),
-                            f"the hole at {rec.name!r} site {d.site!r} is filled in its "
-                            f"collision shape ({z * 1000:.1f} mm below the site, where "
-                            f"{d.name!r} goes): a convex hull over a hole? give the mesh "
-                            "collision: decompose (or auto)")
+                            f"{d.name!r} at its goal overlaps {rec.name!r}'s collision shape "
+                            f"{z * 1000:.1f} mm below site {d.site!r}: the hole is filled (a "
+                            "convex hull over a hole? give the mesh collision: decompose, or "
+                            "auto), or the site or the goal's yaw is not where the hole is")
                 return
 
     def _check_clearance(self, d: _Draft) -> None:
