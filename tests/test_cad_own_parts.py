@@ -344,3 +344,37 @@ def test_a_hole_filled_by_a_hull_is_refused_at_load(meshes):
         """)
     msg = _issues(f)["parts.peg.goal.site"]
     assert "overlaps 'block'" in msg and "the hole is filled" in msg and "decompose" in msg
+
+
+def test_a_mesh_is_re_framed_by_origin_and_rpy(meshes):
+    lib = installed_library()
+    g = lib.build_part("mesh", {"file": "block.obj", "units": "mm", "origin": [0, 0, 50],
+                                "rpy_deg": [0, 180, 0], "collision": "convex_hull"}, meshes)
+    lo, hi = g.bounds()  # the block's top face is now the part's z = 0, its bottom at +50 mm
+    assert lo == pytest.approx([-0.05, -0.05, 0.0]) and hi == pytest.approx([0.05, 0.05, 0.05])
+
+
+def test_an_unset_variable_in_a_mesh_path_is_a_located_error(meshes, monkeypatch):
+    monkeypatch.delenv("MY_MESHES", raising=False)
+    f = _task(meshes, BLOCK.replace("file: block.obj", 'file: "${MY_MESHES}/block.obj"'))
+    assert "environment variable MY_MESHES is not set" in _issues(f)["parts.block.cad"]
+    monkeypatch.setenv("MY_MESHES", str(meshes))
+    assert load_task(f).geometry("block").sites["hole"].position == pytest.approx((0, 0, 0.05))
+
+
+FMB_CAD = Path("/work/shared/fmb_cad")
+
+
+@pytest.mark.skipif(not (FMB_CAD / "board.obj").is_file(), reason="FMB CAD folder not present")
+def test_the_real_fmb_task_loads_and_every_peg_fits_its_hole(monkeypatch):
+    """tasks/fmb_real.yaml: the real meshes; the hole probe (run at load) checks each peg at
+    its goal against the board's triangle mesh, so a wrong site or yaw fails here."""
+    monkeypatch.setenv("FMB_CAD", str(FMB_CAD))
+    task = load_task(REPO / "tasks" / "fmb_real.yaml")
+    assert task.geometry("board").static_trimesh
+    for peg in task.movable_parts:
+        g = task.geometry(peg)
+        assert 0.01 < g.grasp_width < 0.08, peg  # measured from the mesh, fits the gripper
+        goal = task.goal_pose(peg)
+        tip = goal @ g.sites["tip"]
+        assert tip.position[2] == pytest.approx(task.fixed_pose("board").position[2], abs=1e-6)
