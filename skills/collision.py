@@ -241,6 +241,18 @@ class CollisionWorld:
         geoms = [convex_geometry(pc) for pc in pieces]
         self._add(name, geoms, [np.eye(4)] * len(geoms), pose.matrix(), movable)
 
+    def add_mesh(self, name: str, vertices: np.ndarray, faces: np.ndarray, pose: Pose,
+                 movable: bool = False) -> None:
+        """A rigid body that collides as its triangle mesh (a fixed receptacle whose holes no
+        convex piece may fill: ``PartGeometry.static_trimesh``), as an FCL BVH model."""
+        if len(faces) == 0:
+            raise CollisionWorldError(f"body {name!r}: an empty mesh")
+        m = fcl.BVHModel()
+        m.beginModel(len(vertices), len(faces))
+        m.addSubModel(np.asarray(vertices, np.float64), np.asarray(faces, np.int32))
+        m.endModel()
+        self._add(name, [m], [np.eye(4)], pose.matrix(), movable)
+
     def add_box(self, name: str, size: Sequence[float], pose: Pose, movable: bool = False) -> None:
         """A box of full side lengths ``size`` centred at ``pose``."""
         self._add(name, [fcl.Box(*map(float, size))], [np.eye(4)], pose.matrix(), movable)

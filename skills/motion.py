@@ -99,7 +99,12 @@ class MotionServices:
             cw.add_body(FIXTURE, build_part("fmb_fixture", {}, None).collision,
                         task.workcell.fixture, movable=False)
         for name in task.fixed_parts:
-            cw.add_body(name, task.geometry(name).collision, task.fixed_pose(name), movable=False)
+            geom = task.geometry(name)
+            if geom.static_trimesh:  # collides as its mesh (its holes stay open)
+                mesh = geom.visual_mesh()
+                cw.add_mesh(name, mesh.vertices, mesh.faces, task.fixed_pose(name))
+            else:
+                cw.add_body(name, geom.collision, task.fixed_pose(name), movable=False)
         for name in task.movable_parts:  # placed at their goals until the first sync
             cw.add_body(name, task.geometry(name).collision, task.goal_pose(name), movable=True)
         services = cls.__new__(cls)

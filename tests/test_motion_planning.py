@@ -192,3 +192,24 @@ def test_tracking_monitor_trips_only_on_a_sustained_deviation():
     mon = TrackingMonitor(bound=0.05, lag=3, patience=3)
     stuck = q[10]
     assert any(mon.update(traj, k, stuck) for k in range(10, 50))
+
+
+def test_a_trimesh_body_collides_as_its_mesh_and_its_hole_stays_open(services):
+    """A fixed receptacle that collides as its triangle mesh (static_trimesh) is an FCL BVH
+    model in the planner's world: fingertips down its hole are free, in its material not."""
+    from arch_bt.cad.mesh import extrude_region
+    from arch_bt.cad.polygon import rectangle
+
+    home = np.array(fmb().workcell.robot.home)
+    cw = services.collision
+    # a plate with a 160 mm hole, its top 5 mm above the TCP: the fingertips are in the hole
+    block = extrude_region(rectangle(0.28, 0.28), [rectangle(0.16, 0.16)], -0.05, 0.005)
+    tcp = services.robot.tcp(home).p
+    cw.add_mesh("block", block.vertices, block.faces, Pose((0.0, 0.0, 1.5)))
+    try:
+        cw.set_body_pose("block", Pose(tuple(tcp.tolist())))
+        assert not any("block" in (p.a, p.b) for p in cw.collisions(home))
+        cw.set_body_pose("block", Pose(tuple((tcp + [0.1, 0.0, 0.0]).tolist())))  # material
+        assert any("block" in (p.a, p.b) for p in cw.collisions(home))
+    finally:
+        cw.set_body_pose("block", Pose((0.0, 0.0, 1.5)))
