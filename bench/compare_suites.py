@@ -4,6 +4,9 @@ intervals, and for every pair the exact McNemar test on the seeds both ran.
     python bench/compare_suites.py runs/arch_beam runs/beam_perception50 \
         --names "DiT (learned)" "oracle (privileged)" --out results/arch_beam_vs_oracle.json
 
+``--html PAGE`` also writes the comparison as a page (SR with Wilson whiskers and SPL, overall and
+per part; the McNemar tests; links to each run's report.html).
+
 Each argument is a suite output folder (``results.json`` or, for a run in progress, its
 ``trials/*.json``), or a suite's results JSON itself (those committed under ``results/``). ``--by-part`` adds the same comparison per spawned part (the FMB pegs of a
 ``per_part`` suite)."""
@@ -82,6 +85,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--by-part", action="store_true",
                     help="also compare per spawned part (per_part suites: the FMB pegs)")
+    ap.add_argument("--html", type=Path, default=None,
+                    help="also a page: SR (Wilson 95 %%) and SPL bars, the McNemar tests, links "
+                         "to each run's report.html")
     args = ap.parse_args(argv)
     names = args.names or [r.name for r in args.runs]
     runs = [load(r) for r in args.runs]
@@ -121,6 +127,16 @@ def main(argv=None) -> int:
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1))
+    if args.html:
+        import os
+
+        from arch_bt.suite.compare_html import comparison_html
+
+        reports = {n: os.path.relpath(p / "report.html", args.html.parent.resolve())
+                   for n, p in zip(names, (r.resolve() for r in args.runs))
+                   if (p / "report.html").is_file()}
+        args.html.parent.mkdir(parents=True, exist_ok=True)
+        args.html.write_text(comparison_html(out, reports))
     return 0
 
 

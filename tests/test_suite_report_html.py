@@ -91,3 +91,27 @@ def test_a_report_without_traces_still_renders(tmp_path):
     assert [r["viewer"] for r in rep["trial_table"]] == [None, None]
     page = write_report(tmp_path, rep)["html"].read_text()
     assert page.count("no trace") == 2 and "no failures" in page
+
+
+def test_a_comparison_page_draws_every_run_overall_and_per_part():
+    from arch_bt.suite.compare_html import comparison_html
+
+    def run(k, n, spl):
+        return {"trials": n, "successes": k, "sr": k / n, "sr_wilson95": [0.5, 0.95],
+                "spl": spl}
+
+    cmp = {"command": "python bench/compare_suites.py a b", "paired_seeds": 20,
+           "seed_range": [3000, 3019],
+           "runs": {"DiT": {"paired": run(15, 20, 0.7)}, "oracle": {"paired": run(19, 20, 0.9)}},
+           "pairs": [{"a": "DiT", "b": "oracle", "a_only": 0, "b_only": 4,
+                      "mcnemar_p": 0.0, "sr_difference_points": -20.0}],
+           "by_part": {p: {"paired_seeds": 10, "runs": {"DiT": run(7, 10, 0.6),
+                                                       "oracle": run(10, 10, 0.9)},
+                           "pairs": [{"a": "DiT", "b": "oracle", "a_only": 0, "b_only": 3,
+                                      "mcnemar_p": 0.25, "sr_difference_points": -30.0}]}
+                       for p in ("hexagon", "star")}}
+    page = comparison_html(cmp, {"DiT": "../dit/report.html"})
+    assert page.count("class='sr-bar'") == 2 * 3 and page.count("class='spl-bar'") == 2 * 3
+    assert "SR 75 % [50, 95] (15/20)" in page  # the whisker's interval, in the bar's title
+    assert "< 0.0001" in page and "0.25" in page  # p, never a bare 0
+    assert "href='../dit/report.html'" in page and "<script" not in page
