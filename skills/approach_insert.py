@@ -48,6 +48,11 @@ NEAR_AXIS = 0.01  # m: a TCP this close to the pre-insert axis, below it, is sti
 ALIGN_TRIES = 2  # straight-line corrections onto the pre-insert pose after the transfer
 LOST_GRIP_WIDTH = 0.003  # m: fingers closer than this (or half the part's width) hold nothing
 CONTINUOUS_YAWS = 8  # goal yaws tried for a joint that fits at any yaw
+#: (deg) the most the hand's approach axis may be off the insertion direction: a part held from
+#: the side cannot go in (the palm meets the receptacle before the part is home: on the FMB,
+#: every one of 150 side-grasp attempts of the learned arbiter timed out 16-29 mm short,
+#: runs/arch_fmb180 at 9b053dc); REORIENT, or PLACE and a new grasp, come first
+MAX_GRASP_TILT_DEG = 45.0
 
 
 def symmetric_goals(goal: Pose, axis: Pose, order: int, part_yaw_in_goal: float = 0.0) -> list[Pose]:
@@ -148,8 +153,23 @@ class ApproachAndInsert:
             return params, missing_services()
         mo.sync(ctx.world, ctx.backend)
         params = replace(params, goal=self.choose_goal(ctx, params))
-        ans = mo.ik(ctx.backend, self.pre_insert_tcp(ctx, params))
+        target = self.pre_insert_tcp(ctx, params)
+        tilt = self._grasp_tilt_deg(target, params.goal)
+        if tilt > MAX_GRASP_TILT_DEG:
+            return params, [Violation("side_grasp", (
+                f"INSERT {params.part}: the hand holds it {tilt:.0f} deg off the insertion axis "
+                f"(at most {MAX_GRASP_TILT_DEG:.0f}): reorient it, or put it down and grasp it "
+                "from above"))]
+        ans = mo.ik(ctx.backend, target)
         return params, [] if ans.ok else [Violation(ans.reason, f"pre-insert pose: {ans.message}")]
+
+    @staticmethod
+    def _grasp_tilt_deg(tcp: Pose, goal: Pose) -> float:
+        """Angle between the hand's approach axis (TCP z) at the pre-insert pose and the
+        insertion direction (the goal frame's -z)."""
+        down = -goal.rotation[:, 2]
+        c = float(np.clip(tcp.rotation[:, 2] @ down, -1.0, 1.0))
+        return float(np.degrees(np.arccos(c)))
 
     def execute(self, ctx: Any, params: InsertParams) -> SkillRun:
         be = ctx.backend

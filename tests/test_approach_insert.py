@@ -110,3 +110,30 @@ def test_the_arm_arrives_at_the_insertion_with_the_wrist_clear_of_its_limits(bac
     assert result.reason == "stopped" and inner.started_at is not None
     margin = ctx.motion.robot.limit_margin(backend.joint_positions())
     assert margin.min() >= CLEAR_OF_LIMITS, np.round(margin, 3)
+
+
+def test_a_part_held_from_the_side_cannot_be_inserted(backend):
+    """INSERT's precondition: the hand's approach axis within MAX_GRASP_TILT_DEG of the
+    insertion direction. From the side the palm meets the receptacle before the part is home;
+    the arbiter is told so before anything moves (REORIENT, or PLACE and a grasp from above)."""
+    from skills.approach_insert import MAX_GRASP_TILT_DEG
+
+    task = restrict_task(load_task(REPO / "tasks" / "beam.yaml"), ["leg_1"])
+    for name in task.fixed_parts:
+        backend.add_part(name, task.geometry(name), task.fixed_pose(name), fixed=True)
+    geom = task.geometry("leg_1")
+    backend.add_part("leg_1", geom, Pose((0.45, -0.3, 0.3)))
+    backend.reset_robot(np.array(task.workcell.robot.home))
+    side = geom.sites["grasp"] @ Pose.from_xyz_rpy((0, 0, 0), (np.pi / 2, 0, 0))  # fingers on
+    backend.spawn_in_hand("leg_1", part_in_tcp(side))                         # its side
+    world = GroundTruthWorld(backend)
+    world.state.held = "leg_1"
+    ctx = MotionContext(backend, world, task, MotionServices.build(task))
+    skill = ApproachAndInsert(InsertSkill(strategy=ScriptedInsert()))
+    (v,) = skill.preconditions(ctx, skill.Params(part="leg_1"))
+    assert v.reason == "side_grasp" and "90 deg off the insertion axis" in v.message
+    goal = Pose((0.5, 0.0, 0.1))
+    assert ApproachAndInsert._grasp_tilt_deg(goal @ Pose.from_xyz_rpy((0, 0, 0), (np.pi, 0, 0)),
+                                             goal) == pytest.approx(0.0, abs=1e-6)
+    tilted = goal @ Pose.from_xyz_rpy((0, 0, 0), (np.pi - np.radians(MAX_GRASP_TILT_DEG - 1), 0, 0))
+    assert ApproachAndInsert._grasp_tilt_deg(tilted, goal) < MAX_GRASP_TILT_DEG
