@@ -49,9 +49,10 @@ ALIGN_TRIES = 2  # straight-line corrections onto the pre-insert pose after the 
 LOST_GRIP_WIDTH = 0.003  # m: fingers closer than this (or half the part's width) hold nothing
 CONTINUOUS_YAWS = 8  # goal yaws tried for a joint that fits at any yaw
 #: (deg) the most the hand's approach axis may be off the insertion direction: a part held from
-#: the side cannot go in (the palm meets the receptacle before the part is home: on the FMB,
-#: every one of 150 side-grasp attempts of the learned arbiter timed out 16-29 mm short,
-#: runs/arch_fmb180 at 9b053dc); REORIENT, or PLACE and a new grasp, come first
+#: the side hardly goes in (the palm meets the receptacle before the part is home: on the FMB,
+#: 10 of the learned arbiter's 154 side-grasp attempts went home, the others timed out 16-29 mm
+#: short or jammed; results/arbiter/suite_arch_fmb180.json at 9b053dc); REORIENT, or PLACE and
+#: a grasp from above, come first
 MAX_GRASP_TILT_DEG = 45.0
 
 
