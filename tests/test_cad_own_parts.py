@@ -343,7 +343,7 @@ def test_a_hole_filled_by_a_hull_is_refused_at_load(meshes):
           goal: {receptacle: block, site: hole, depth: 0.03, clearance_mm: 1.0}
         """)
     msg = _issues(f)["parts.peg.goal.site"]
-    assert "overlaps 'block'" in msg and "the hole is filled" in msg and "decompose" in msg
+    assert "overlaps 'block'" in msg and "the hole is filled" in msg and "collision: auto" in msg
 
 
 def test_a_mesh_is_re_framed_by_origin_and_rpy(meshes):

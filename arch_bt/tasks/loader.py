@@ -628,9 +628,11 @@ class _Loader:
                 z = -float(pts[int(np.argmax(blocked)), 2])
                 d.sec.error(("goal", "site"),
                             f"{d.name!r} at its goal overlaps {rec.name!r}'s collision shape "
-                            f"{z * 1000:.1f} mm below site {d.site!r}: the hole is filled (a "
-                            "convex hull over a hole? give the mesh collision: decompose, or "
-                            "auto), or the site or the goal's yaw is not where the hole is")
+                            f"{z * 1000:.1f} mm below site {d.site!r}: the hole is filled or "
+                            "narrowed (a convex hull over a hole: give the mesh collision: auto; "
+                            "convex pieces that reach into a tight hole: a fixed receptacle can "
+                            "collide as its mesh, collision: static_trimesh), or the site or the "
+                            "goal's yaw is not where the hole is")
                 return
 
     def _check_clearance(self, d: _Draft) -> None:
