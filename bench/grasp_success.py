@@ -1,6 +1,7 @@
 """Benchmark: GRASP success over random placements of each part, true poses.
 
     .venv/bin/python bench/grasp_success.py --trials 20 --side-trials 10 --out results/grasp_success.json
+    .venv/bin/python bench/grasp_success.py --task my_parts/task.yaml --trials 20 --out my_grasps.json
 
 Per trial: a fresh scene in which the part under test rests at a seeded random pose in the grasp
 region (``upright``, or ``side`` for FMB pegs) and every other movable part is parked upright in a
@@ -89,10 +90,19 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=100)
     ap.add_argument("--side-trials", type=int, default=20)
     ap.add_argument("--only", default="", help="comma-separated part names")
+    ap.add_argument("--task", type=Path, default=None,
+                    help="a task file: its movable parts (upright, and side where its spawn "
+                         "allows it) instead of the built-in cases")
     ap.add_argument("--out", type=Path, default=REPO / "results" / "grasp_success.json")
     args = ap.parse_args()
     tasks, services = {}, {}
     cases = list(CASES) + [("fmb", p, "side") for _, p, _ in CASES[:9]] * (args.side_trials > 0)
+    if args.task is not None:
+        user = load_task(args.task)
+        tasks[user.name] = user
+        services[user.name] = MotionServices.build(user)
+        cases = [(user.name, n, o) for n in user.movable_parts
+                 for o in user.part(n).orientations if o == "upright" or args.side_trials > 0]
     if args.only:
         keep = set(args.only.split(","))
         cases = [c for c in cases if c[1] in keep]
