@@ -64,6 +64,21 @@ def test_show_lists_the_tree_the_timeline_decisions_and_failures(trace_file):
     assert "failures:" in text
 
 
+def test_show_counts_a_primitives_runs_from_its_executions(trace_file):
+    """A primitive that fails and restarts within one tick leaves no status line for the
+    restart: its runs and failures come from its primitive_start/end records."""
+    trace = read_trace(trace_file)
+    text = show(trace)
+    for nid, s in node_stats(trace).items():
+        if "ends" not in s:
+            continue
+        e = s["ends"]
+        name = trace.nodes[nid]["name"]
+        line = next(ln for ln in text.splitlines() if f"] {name}  <" in ln)
+        assert (f"runs {sum(e.values())}, ok {e.get('success', 0)}, "
+                f"failed {e.get('failure', 0)}") in line, line
+
+
 def test_a_truncated_trace_still_reads(trace_file, tmp_path):
     data = trace_file.read_text()
     cut = tmp_path / "cut.jsonl"

@@ -50,6 +50,15 @@ def node_stats(trace: Trace) -> dict[int, dict[str, Any]]:
     return stats
 
 
+def displayed_counts(s: dict[str, Any]) -> tuple[int, int, int]:
+    """(runs, ok, failed) of a node as shown: a primitive's from its executions (a restart
+    within one tick leaves no status line), any other node's from its status transitions."""
+    if "ends" in s:
+        e = s["ends"]
+        return sum(e.values()), e.get("success", 0), e.get("failure", 0)
+    return s["runs"], s["success"], s["failure"]
+
+
 def _children(nodes: dict[int, dict[str, Any]]) -> dict[int | None, list[int]]:
     kids: dict[int | None, list[int]] = defaultdict(list)
     for nid in sorted(nodes):
@@ -84,8 +93,9 @@ def show(trace: Trace, max_timeline: int = 200) -> str:
         n, s = nodes[nid], stats[nid]
         extra = f"  decisions {s['decisions']}" if "decisions" in s else ""
         kind = n["type"] + (f" {n['detail']}" if n.get("detail") else "")
+        runs, ok, failed = displayed_counts(s)
         out.append(f"  {'  ' * depth}[{_MARK.get(s['final'], '?')}] {n['name']}  <{kind}>  "
-                   f"runs {s['runs']}, ok {s['success']}, failed {s['failure']}{extra}")
+                   f"runs {runs}, ok {ok}, failed {failed}{extra}")
         for c in kids.get(nid, []):
             walk(c, depth + 1)
 
@@ -176,7 +186,8 @@ def dot_from_nodes(nodes: Iterable[dict[str, Any]], stats: dict[int, dict[str, A
         s = (stats or {}).get(n["id"], {})
         label = n["name"] + (f"\n<{n['type']}{' ' + n['detail'] if n.get('detail') else ''}>")
         if s:
-            label += f"\nruns {s.get('runs', 0)} ok {s.get('success', 0)} fail {s.get('failure', 0)}"
+            runs, ok, failed = displayed_counts(new_node_stats() | s)
+            label += f"\nruns {runs} ok {ok} fail {failed}"
         color = _COLOR.get(s.get("final", "INVALID"), "white")
         lines.append(f"  n{n['id']} [label={_q(label)}, "
                      f"shape={_SHAPE.get(n['type'], 'box')}, fillcolor={color}];")
