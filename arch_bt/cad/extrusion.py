@@ -106,13 +106,16 @@ def _centred(outer: Polygon, holes: Sequence[Polygon]) -> tuple[Polygon, list[Po
     return outer - c, [h - c for h in holes]
 
 
-def _check_holes(outer: Polygon, holes: Sequence[Polygon], what: str) -> None:
+def check_holes(outer: Polygon, holes: Sequence[Polygon], what: str,
+                outside: str = "", overlap: str = "") -> None:
+    """Holes must lie strictly inside the outline and apart from each other (else no valid
+    solid); ``outside`` / ``overlap``: advice appended to the message."""
     for i, h in enumerate(holes):
         if not np.all(points_in_polygon(h, outer)) or boundary_distance(h, outer) <= 0:
-            raise GeometryError(f"{what}: hole {i} is not strictly inside the profile")
+            raise GeometryError(f"{what}: hole {i} is not strictly inside the outline{outside}")
         for j in range(i):
             if boundary_distance(h, holes[j]) <= 0 or points_in_polygon(h[:1], holes[j])[0]:
-                raise GeometryError(f"{what}: holes {j} and {i} overlap")
+                raise GeometryError(f"{what}: holes {j} and {i} overlap{overlap}")
 
 
 # --- builders -----------------------------------------------------------------------------------
@@ -129,7 +132,7 @@ def extruded_part(profile_mm: Sequence[Sequence[float]], length_mm: float,
     holes = [_simple(np.asarray(h, float), f"extrusion.holes_mm[{i}]")
              for i, h in enumerate(holes_mm)]
     outer, holes = _centred(outer, holes)
-    _check_holes(outer, holes, "extrusion")
+    check_holes(outer, holes, "extrusion")
     zlo, zhi = -length_mm / 2, length_mm / 2
     solids, collision, vol = build_slabs([Slab(outer, tuple(holes), zlo, zhi)])
     width = float(extent(outer)[0 if grasp_closing == "x" else 1])
@@ -157,7 +160,7 @@ def extrusion_block(profile_mm: Sequence[Sequence[float]], clearance_mm: float =
     sx, sy = (float(span[0]) + 60.0, float(span[1]) + 60.0) if size_mm is None else \
         (float(size_mm[0]), float(size_mm[1]))
     outer = rectangle(sx, sy)
-    _check_holes(outer, [hole], "extrusion_block (size_mm too small for the hole?)")
+    check_holes(outer, [hole], "extrusion_block", outside=": size_mm too small for the hole?")
     solids, collision, vol = build_slabs([Slab(outer, (hole,), 0.0, thickness_mm)])
     return PartGeometry(name=name, solids=solids, collision=collision, analytic_volume=vol,
                         sites={"hole": Pose((0.0, 0.0, thickness_mm * MM))})
@@ -181,5 +184,5 @@ def extrusion_problems(params: Mapping[str, Any]) -> list[str]:
     return out
 
 
-__all__ = ["MM", "Slab", "build_slabs", "extruded_part", "extrusion_block", "grasp_site",
+__all__ = ["MM", "Slab", "build_slabs", "check_holes", "extruded_part", "extrusion_block", "grasp_site",
            "extrusion_problems", "polygon_problems"]

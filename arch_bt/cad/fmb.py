@@ -24,17 +24,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from arch_bt.cad.decompose import decompose_polygon, decompose_region
-from arch_bt.cad.extrusion import Slab, build_slabs, grasp_site
+from arch_bt.cad.extrusion import Slab, build_slabs, check_holes, grasp_site
 from arch_bt.cad.mesh import TriMesh, convex_prism_vertices, extrude_region
 from arch_bt.cad.polygon import (
     Polygon,
     area,
-    boundary_distance,
     convex_hull,
     circle,
     extent,
     miter_offset,
-    points_in_polygon,
     rectangle,
     rounded_convex,
     transform2d,
@@ -261,7 +259,8 @@ def fmb_board(
         raise GeometryError(f"fmb_board: thickness_mm must be positive, got {thickness_mm}")
     outer = rectangle(size_mm, size_mm)
     holes = [h for hs in board_holes_mm(clearance_mm).values() for h in hs]
-    _check_holes(outer, holes)
+    check_holes(outer, holes, "fmb_board", outside="; use a larger board",
+                overlap="; clearance too large")
     pieces = decompose_region(outer, holes)
     mesh = extrude_region(outer, holes, 0.0, thickness_mm, pieces=pieces)
     vol = (area(outer) - sum(area(h) for h in holes)) * thickness_mm
@@ -279,16 +278,6 @@ def fmb_board(
         analytic_volume=vol * MM**3,
         sites=sites,
     )
-
-
-def _check_holes(outer: Polygon, holes: list[Polygon]) -> None:
-    """Holes must lie strictly inside the plate and apart from each other (else no valid solid)."""
-    for i, h in enumerate(holes):
-        if not np.all(points_in_polygon(h, outer)) or boundary_distance(h, outer) <= 0:
-            raise GeometryError(f"hole {i} leaves the plate; use a larger board")
-        for j in range(i):
-            if boundary_distance(h, holes[j]) <= 0 or points_in_polygon(h[:1], holes[j])[0]:
-                raise GeometryError(f"holes {j} and {i} overlap; clearance too large")
 
 
 def fmb_fixture(
