@@ -1,5 +1,5 @@
 # FMB from the real CAD meshes (tasks/fmb_real.yaml, issue 20): the privileged oracle, true poses,
-# 20 trials per peg, upright spawns. Needs the meshes: FMB_CAD=path/to/fmb_cad arch run ...
+# 20 trials per peg, upright and side spawns. Needs the meshes: FMB_CAD=path/to/fmb_cad arch run ...
 # Same seeds as scenarios/fmb.yaml (the parametric board: 97.8 % with side spawns too).
 schema: arch-bt/suite/1
 name: fmb_real

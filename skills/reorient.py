@@ -1,4 +1,5 @@
-"""REORIENT(o): stand an FMB peg that lies on its side up, through the re-orientation fixture.
+"""REORIENT(o): stand an FMB peg (or any part the task spawns on its side) that lies on its side
+up, through the re-orientation fixture.
 
 Sequence (all by physics; the peg is only ever moved by the fingers and by gravity):
 
@@ -119,8 +120,13 @@ class Reorient:
     def preconditions(self, ctx, params) -> list[Violation]:
         if services_of(ctx) is None:
             return missing_services()
-        if ctx.task.part(params.part).cad.kind != "fmb_peg":
-            return [Violation("precondition", f"REORIENT is for FMB pegs, not {ctx.task.part(params.part).cad.kind}")]
+        spec = ctx.task.part(params.part)
+        if spec.cad.kind != "fmb_peg" and "side" not in spec.orientations:
+            # the fixture is sized for FMB-like pegs: the parametric ones, and parts a task lets
+            # lie on their side (the task loader requires the fixture for those)
+            return [Violation("precondition", f"REORIENT is for FMB pegs and parts the task "
+                                              f"spawns on their side, not {spec.cad.kind} "
+                                              f"{params.part!r}")]
         held = ctx.world.state.held
         if held not in (None, params.part):
             return [Violation("gripper_not_empty", f"the gripper holds {held!r}")]

@@ -20,10 +20,10 @@
 # the parametric pegs (arch_bt/cad/fmb.py). The loader's hole probe checks every peg against
 # the board's collision pieces at its goal.
 #
-# Spawns are upright only: REORIENT (through the fixture) is for the parametric fmb_peg kind.
+# Spawns are upright or on the side (REORIENT through the parametric fixture), as tasks/fmb.yaml.
 schema: arch-bt/task/1
 name: fmb_real
-description: "FMB from the real CAD meshes: nine pegs into the Small board, upright"
+description: "FMB from the real CAD meshes: nine pegs into the Small board, upright or from their side"
 workcell: workcells/panda_table.yaml
 
 defaults:
@@ -51,56 +51,62 @@ parts:
     cad: {kind: mesh, file: "${FMB_CAD}/hexagon.obj", units: mm}
     sites: {tip: {xyz: [0, 0, -0.050]}, grasp: {xyz: [0, 0, 0.025]}}
     symmetry: {z_order: 6, flip: true}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_hexagon, depth: 0.050, clearance_mm: 1.5}
   star:
     cad: {kind: mesh, file: "${FMB_CAD}/star.obj", units: mm}
     sites: {tip: {xyz: [0, 0, -0.050]}, grasp: {xyz: [0, 0.00147, 0.025]}}
     symmetry: {z_order: 5, flip: true, flip_axis_deg: 90}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_star, depth: 0.050, clearance_mm: 1.5}
   squarecircle:
     cad: {kind: mesh, file: "${FMB_CAD}/squarecircle.obj", units: mm, rpy_deg: [0, 180, 0]}
     sites: {tip: {xyz: [0, 0, -0.03879]}, grasp: {xyz: [-0.00129, 0, 0.03621]}}
     symmetry: {z_order: 1}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_squarecircle, depth: 0.050, yaw_deg: 180, clearance_mm: 1.5}
   3prong:
     cad: {kind: mesh, file: "${FMB_CAD}/3prong.obj", units: mm, rpy_deg: [0, 180, 0]}
     sites: {tip: {xyz: [0, 0, -0.05353]}, grasp: {xyz: [0, -0.00115, 0.02647], rpy_deg: [0, 0, 90]}}
     symmetry: {z_order: 3}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_3prong, depth: 0.050, clearance_mm: 1.5}
   circle:
     cad: {kind: mesh, file: "${FMB_CAD}/circle.obj", units: mm}
     sites: {tip: {xyz: [0, 0, -0.050]}, grasp: {xyz: [0, 0, 0.025]}}
     symmetry: {z_order: 0, flip: true}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_circle, depth: 0.050, clearance_mm: 1.5}
   oval:
     cad: {kind: mesh, file: "${FMB_CAD}/oval.obj", units: mm}
     sites: {tip: {xyz: [0, 0, -0.050]}, grasp: {xyz: [-0.000405, -0.000475, 0.025]}}
     symmetry: {z_order: 2, flip: true}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_oval, depth: 0.050, clearance_mm: 1.5}
   arch:
     cad: {kind: mesh, file: "${FMB_CAD}/arch.obj", units: mm}
     sites: {tip: {xyz: [0, 0, -0.050]}, grasp: {xyz: [0, 0.003245, 0.025]}}
     symmetry: {z_order: 1, flip: true, flip_axis_deg: 90}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_arch, depth: 0.050, clearance_mm: 1.5}
   doublesquare:
     cad: {kind: mesh, file: "${FMB_CAD}/doublesquare.obj", units: mm, rpy_deg: [0, 180, 0]}
     sites: {tip: {xyz: [0, 0, -0.0375]}, grasp: {xyz: [0, 0, 0.0375]}}
     symmetry: {z_order: 2}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_doublesquare, depth: 0.050, clearance_mm: 1.5}
   rectangle:
     cad: {kind: mesh, file: "${FMB_CAD}/rectangle.obj", units: mm}
     sites: {tip: {xyz: [0, 0, -0.050]}, grasp: {xyz: [0, 0, 0.025]}}
     symmetry: {z_order: 2, flip: true}
-    spawn: {orientations: [upright]}
+    spawn: {orientations: [upright, side]}
     goal: {receptacle: board, site: hole_rectangle, depth: 0.050, clearance_mm: 1.5}
+
+  fixture:
+    cad: {kind: fmb_fixture}
+    fixed: true
+    pose: fixture               # the workcell's re-orientation fixture pose
 
 shortest_path:
   upright: [GRASP, INSERT]
+  side: [GRASP, REORIENT, INSERT]
