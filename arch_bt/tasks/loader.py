@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Protocol
@@ -330,8 +330,6 @@ class _Loader:
         if g is None:
             return
         if sites or width is not None or sym:
-            from dataclasses import replace
-
             g = replace(g, sites={**g.sites, **sites}, **sym,
                         grasp_width=width if width is not None else g.grasp_width)
         if g.grasp_width is None and "grasp" in g.sites:
