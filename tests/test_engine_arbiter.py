@@ -4,6 +4,7 @@ visible decision in the trace, bounded retries; and the four policies behind one
 from __future__ import annotations
 
 import io
+import re
 import textwrap
 
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from arch_bt.engine import (TREE_SCHEMA, Decision, KeyboardPolicy, OraclePolicy, PolicyError,
                             RandomPolicy, ScriptedPolicy, TraceWriter, make_policy, read_trace,
                             run_episode)
+from arch_bt.errors import ConfigError
 from tests.conftest import REPO
 from tests.test_engine_fakes import FakePlace, fake_context, fake_engine, write_tree
 
@@ -307,3 +309,85 @@ def test_oracle_stops_putting_down_a_part_that_comes_back_on_its_side():
     assert oracle.decide(obs, options, [put_down(0)]).choice == "PLACE(leg_1)"
     d = oracle.decide(obs, options, [put_down(0), put_down(1)])
     assert d.choice is None and "no feasible option for leg_1" in d.reason
+
+
+class Stubborn:
+    """Test policy: INSERT the held part whenever that is feasible, else WIGGLE it, else the
+    first feasible GRASP: it would retry a failing insertion for ever."""
+
+    name = "stubborn"
+
+    def decide(self, obs, options, history):
+        feasible = [o for o in options if o.feasible]
+        for skill in ("INSERT", "WIGGLE"):
+            o = next((o for o in feasible if o.skill == skill and o.part == obs.held), None)
+            if o is not None and obs.held is not None:
+                return Decision(o.key, {}, {o.key: 1.0}, "test")
+        o = next(o for o in feasible if o.skill == "GRASP")
+        return Decision(o.key, {}, {o.key: 1.0}, "test")
+
+
+def _with_retry_limit(body: str, limit: str) -> str:
+    return re.sub(r"( *)max_failures: 3\n", lambda m: f"{m[0]}{m[1]}retry_limit: {limit}\n", body)
+
+
+def test_an_option_that_failed_retry_limit_times_in_a_row_is_offered_infeasible(tmp_path):
+    res, trace, ctx = run(tmp_path, lambda ctx: Stubborn(), body=_with_retry_limit(FLAT, "{INSERT: 2}"),
+                          jams={"leg_1": 2})
+    assert res.ok, res.reason
+    d = trace.of_type("decision")
+    assert [x["choice"] for x in d[:5]] == ["GRASP(leg_1)", "INSERT(leg_1)", "INSERT(leg_1)",
+                                            "WIGGLE(leg_1)", "INSERT(leg_1)"]
+    spent = {o["key"]: o for o in d[3]["options"]}["INSERT(leg_1)"]
+    assert not spent["feasible"] and spent["violations"] == ["retry_limit"]
+    assert "failed 2 times in a row" in spent["why"]
+    # once another option ran, the insertion is offered again (and now goes home)
+    assert {o["key"]: o for o in d[4]["options"]}["INSERT(leg_1)"]["feasible"]
+
+
+def test_without_a_retry_limit_the_same_policy_retries_until_it_succeeds(tmp_path):
+    res, trace, _ = run(tmp_path, lambda ctx: Stubborn(), jams={"leg_1": 2})
+    assert res.ok, res.reason
+    assert [x["choice"] for x in trace.of_type("decision")[:4]] == [
+        "GRASP(leg_1)", "INSERT(leg_1)", "INSERT(leg_1)", "INSERT(leg_1)"]
+
+
+PER_PART = """
+root:
+  for_each:
+    var: part
+    child:
+      arbiter:
+        name: "one part {part}"
+        until: {condition: {check: done, params: {part: "{part}"}}}
+        max_decisions: 10
+        max_failures: 3
+        retry_limit: {GRASP: 1, INSERT: 1}
+        options:
+          - primitive: {skill: GRASP, params: {part: "{part}"}}
+          - primitive: {skill: INSERT, params: {part: "{part}"}}
+"""
+
+
+def test_a_retry_limit_never_leaves_no_feasible_option(tmp_path):
+    # one arbiter per part: after a failed GRASP of leg_1 nothing but that GRASP is feasible
+    # (INSERT needs the part in the hand), so it stays offered despite the limit of 1
+    res, trace, _ = run(tmp_path, lambda ctx: Stubborn(), body=PER_PART, misses={"leg_1": 2})
+    assert res.ok, res.reason
+    d = trace.of_type("decision")
+    assert [x["choice"] for x in d[:4]] == ["GRASP(leg_1)", "GRASP(leg_1)", "GRASP(leg_1)",
+                                            "INSERT(leg_1)"]
+    again = {o["key"]: o for o in d[1]["options"]}["GRASP(leg_1)"]
+    assert again["feasible"] and again["violations"] == []
+
+
+@pytest.mark.parametrize("limit, says", [
+    ("{INSERT: 0}", "retry_limit.INSERT]: expected an integer >= 1, got 0"),
+    ("{INSRT: 2}", "retry_limit.INSRT]: unknown skill 'INSRT'"),
+    ("2", "retry_limit]: expected a mapping of skill name -> count"),
+])
+def test_a_bad_retry_limit_is_refused_with_its_key(tmp_path, limit, says):
+    eng, _ = fake_engine()
+    with pytest.raises(ConfigError) as e:
+        eng.load(write_tree(tmp_path, HEAD + textwrap.dedent(_with_retry_limit(FLAT, limit))))
+    assert says in str(e.value)

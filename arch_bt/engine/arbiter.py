@@ -12,7 +12,12 @@ Each decision the arbiter
 When the child succeeds the arbiter succeeds, unless it has an ``until`` condition: then it
 decides again until the condition holds. When the child fails, the arbiter decides again (a
 recovery is a visible decision in the trace), within ``max_failures`` failures and
-``max_decisions`` decisions in one activation. Every decision goes to the event bus, hence the
+``max_decisions`` decisions in one activation. With ``retry_limit: {SKILL: k}`` an option of
+that skill that has just failed k times in a row is offered as infeasible (violation
+``retry_limit``), so that the next
+decision must try something else (put the part down and grasp it anew, another part): the
+tree's explicit retry policy, the same for every policy. It never leaves no feasible option: when
+nothing else is feasible the option stays offered (retrying is then the only way on). Every decision goes to the event bus, hence the
 trace: the observation summary, every option with its feasibility, the scores, the choice.
 
 The trained DiT plugs in as one more :class:`ArbiterPolicy`; nothing here changes.
@@ -209,12 +214,14 @@ class Arbiter(py_trees.composites.Composite):
     def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour], runtime: Runtime,
                  args: Mapping[str, str], arg_keys: Mapping[str, str],
                  child_args: Sequence[tuple[str, ...]], until: ConditionLeaf | None = None,
-                 max_decisions: int = 20, max_failures: int = 5, policy_slot: str = "default"):
+                 max_decisions: int = 20, max_failures: int = 5, policy_slot: str = "default",
+                 retry_limit: Mapping[str, int] | None = None):
         super().__init__(name=name, children=children)
         self.runtime, self.args, self.arg_keys = runtime, dict(args), dict(arg_keys)
         self.child_args = [tuple(a) for a in child_args]  # arbiter args each child references
         self.until, self.max_decisions, self.max_failures = until, max_decisions, max_failures
         self.policy_slot = policy_slot
+        self.retry_limit: Mapping[str, int] = MappingProxyType(dict(retry_limit or {}))
         self.policy: ArbiterPolicy | None = None
         self.history: list[DecisionRecord] = []  # this arbiter, whole episode
         self._bb = None
@@ -265,7 +272,31 @@ class Arbiter(py_trees.composites.Composite):
                 out.append(Option(key, child.name, i, entry.skill_name if entry else None,
                                   MappingProxyType(binding), MappingProxyType(params),
                                   not violations, tuple(violations)))
-        return out
+        return self._limit_retries(out)
+
+    def failures_in_a_row(self, key: str) -> int:
+        """How many of the latest decisions chose ``key`` and failed, counted back from the
+        newest to the first that did not (this arbiter's whole episode)."""
+        n = 0
+        for rec in reversed(self.history):
+            if rec.choice != key or rec.outcome != "failure":
+                break
+            n += 1
+        return n
+
+    def _limit_retries(self, options: list[Option]) -> list[Option]:
+        """Options that failed ``retry_limit`` times in a row become infeasible, unless nothing
+        else is feasible (see the module doc)."""
+        if not self.retry_limit or not self.history:
+            return options
+        spent = {o.key: n for o in options if o.feasible and o.skill in self.retry_limit
+                 and (n := self.failures_in_a_row(o.key)) >= self.retry_limit[o.skill]}
+        if not spent or not any(o.feasible and o.key not in spent for o in options):
+            return options
+        return [dataclasses.replace(o, feasible=False, violations=o.violations + (Violation(
+            "retry_limit", f"failed {spent[o.key]} times in a row (retry_limit of {o.skill}: "
+            f"{self.retry_limit[o.skill]}): try something else first"),)) if o.key in spent else o
+            for o in options]
 
     # --- ticking --------------------------------------------------------------------------------
     def initialise(self) -> None:

@@ -257,7 +257,7 @@ def _build_arbiter(spec: NodeSpec, c: _Ctx) -> Behaviour:
     until = _build_condition(until_spec, c) if until_spec is not None else None
     return Arbiter(c.name(spec), kids, c.runtime, args, keys, child_args, until,
                    spec.values["max_decisions"], spec.values["max_failures"],
-                   spec.values["policy"])
+                   spec.values["policy"], spec.values["retry_limit"])
 
 
 # --- the registry -------------------------------------------------------------------------------
@@ -352,7 +352,11 @@ def default_node_registry() -> NodeRegistry:
          FieldSpec("max_decisions", "int", "decisions per activation", default=20, lo=1),
          FieldSpec("max_failures", "int", "failed children tolerated per activation",
                    default=5, lo=0),
-         FieldSpec("policy", "string", "policy slot the runner binds", default="default")),
+         FieldSpec("policy", "string", "policy slot the runner binds", default="default"),
+         FieldSpec("retry_limit", "limits", "per skill, e.g. {INSERT: 2}: an option of that "
+                   "skill that failed this many times in a row is offered as infeasible "
+                   "(retry_limit) until another option has run, unless nothing else is "
+                   "feasible; skills not named, or no retry_limit: no limit", default=None)),
         _build_arbiter))
     return reg
 

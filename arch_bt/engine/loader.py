@@ -169,6 +169,22 @@ class _Loader:
                 else:
                     out[k] = d
             return MappingProxyType(out)
+        if f.kind == "limits":
+            v = sec.value[f.name]
+            if not isinstance(v, dict) or not v:
+                sec.error(f.name, f"expected a mapping of skill name -> count (an integer >= 1), "
+                                  f"e.g. {{INSERT: 2}}, got {v!r}")
+                return MappingProxyType({})
+            out = {}
+            for k, n in v.items():
+                if not isinstance(k, str) or k not in self.skills:
+                    sec.error((f.name, k), f"unknown skill {k!r}; registered: "
+                                           f"{', '.join(self.skills.names()) or '(none)'}")
+                elif isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                    sec.error((f.name, k), f"expected an integer >= 1, got {n!r}")
+                else:
+                    out[k] = n
+            return MappingProxyType(out)
         raise AssertionError(f.kind)
 
     def child_scope(self, kind: str, sec: Section, values: dict, scope: _Scope) -> _Scope:

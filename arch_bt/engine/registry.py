@@ -18,7 +18,7 @@ TREE_SCHEMA = "arch-bt/tree/1"
 
 #: field kinds understood by the loader and the schema exporter
 FIELD_KINDS = ("string", "bool", "int", "number", "enum", "params", "node", "nodes", "over",
-               "args")
+               "args", "limits")
 
 
 class NodeRegistryError(ArchError):

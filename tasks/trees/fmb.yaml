@@ -22,6 +22,9 @@ root:
               until: {condition: {name: "{part} inserted", check: done, params: {part: "{part}"}}}
               max_decisions: 12    # shortest path is 2 (upright) or 4 (side) primitives
               max_failures: 4
+              # explicit retries: INSERT twice from one grasp; a REORIENT that failed from this
+              # grasp (no IK or a collision at the fixture) would fail the same way again
+              retry_limit: {INSERT: 2, REORIENT: 1}
               options:
                 - primitive: {skill: GRASP, params: {part: "{part}"}}
                 - primitive: {skill: REORIENT, params: {part: "{part}"}}

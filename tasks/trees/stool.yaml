@@ -19,6 +19,9 @@ root:
           until: {condition: {name: all assembled, check: all_done}}
           max_decisions: 64       # 8 parts x 2 primitives on the shortest path, + recoveries
           max_failures: 12
+          # an insertion that failed twice in a row from this grasp is not offered a third time
+          # until something else ran (PLACE and a new grasp): the explicit retry policy
+          retry_limit: {INSERT: 2}
           options:
             - primitive: {skill: GRASP, params: {part: "{part}"}}
             - primitive: {skill: INSERT, params: {part: "{part}"}}
