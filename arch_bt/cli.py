@@ -447,6 +447,10 @@ def _demo_record(args: argparse.Namespace) -> int:
         print("--policy keyboard needs --workers 1 (one person, one terminal)", file=sys.stderr)
         return EXIT_CONFIG
     check_suite(suite)
+    if args.check:
+        print(f"{args.suite}: ok (suite {suite.name!r}, {suite.total_trials} trials, "
+              f"demonstrator {suite.policy.name})")
+        return EXIT_OK
     suite = dataclasses.replace(suite, record=True)
     work = args.work or Path("runs") / f"demo_{suite.name}"
     import signal

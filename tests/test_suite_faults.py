@@ -58,6 +58,19 @@ def test_insert_fail_shifts_the_receptacle_estimate_for_the_first_attempts_only(
     assert w.part_pose("base") == base  # the retry sees the true estimate
 
 
+def test_insert_fail_entries_shift_by_their_own_shift_mm_one_after_the_other():
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    base = task.fixed_pose("base")
+    w = NoisyWorld(StaticWorld({"base": base}), PoseNoise(), np.random.default_rng(0), task,
+                   (Fault("insert_fail", part="leg_1", attempts=2, shift_mm=12.0),
+                    Fault("insert_fail", part="leg_1", attempts=1)))
+    start = {"skill": "INSERT", "params": {"part": "leg_1"}}
+    for expected in (0.012, 0.012, 0.004, 0.0):  # two at 12 mm, one at 4 x clearance, none
+        w.notify("primitive_start", start)
+        assert w.part_pose("base").p[0] == pytest.approx(base.p[0] + expected)
+        w.notify("primitive_end", start | {"outcome": "failure"})
+
+
 @pytest.mark.sim
 def test_grasp_slip_drops_the_part_through_the_physics(backend):
     task = load_task(REPO / "tasks" / "beam.yaml")

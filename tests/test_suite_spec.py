@@ -43,6 +43,7 @@ def test_a_valid_suite_loads_into_typed_values(tmp_path):
     assert s.randomization.pose_noise.translation_mm == 2.0
     assert [f.kind for f in s.faults] == ["grasp_slip", "push", "insert_fail"]
     assert s.faults[1].after == "INSERT:leg_1" and s.faults[2].attempts == 2
+    assert s.faults[2].shift_mm is None  # four times the clearance
     assert s.task == (tmp_path / "task.yaml").resolve()
 
 
@@ -62,6 +63,7 @@ def test_defaults_are_twenty_trials_and_no_faults(tmp_path):
     ("kind: grasp_slip,", "kind: gremlins,", "faults[0].kind", "unknown value 'gremlins'"),
     ('after: "INSERT:leg_1", ', "", "faults[1]", "exactly one of 'at_s'"),
     ("attempts: 2", "attempts: 2, force_n: 3", "faults[2].force_n", "unknown key 'force_n'"),
+    ("attempts: 2", "attempts: 2, shift_mm: 0", "faults[2].shift_mm", "out of range"),
     ("task: task.yaml", "task: nope.yaml", "task", "file not found: 'nope.yaml'"),
 ])
 def test_each_problem_names_its_yaml_path(tmp_path, old, new, path, fragment):

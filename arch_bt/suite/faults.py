@@ -8,8 +8,9 @@ what the robot believes; nothing teleports a part.
 * ``knock_out_of_fixture`` — each time a part has been released in the re-orientation fixture,
   with probability p, a push knocks it out again.
 * ``insert_fail`` — each of the first N INSERT attempts on a part, with probability p, sees its
-  receptacle's pose estimate shifted by four times the clearance (a bad pose estimate): the
-  attempt fails physically, the robot must recover. Entries for the same part cover attempts
+  receptacle's pose estimate shifted by ``shift_mm`` (default four times the clearance; a bad
+  pose estimate): the attempt fails physically, the robot must recover. Measured on the Beam:
+  at the default 37 of 49 forced attempts went home anyway (the spiral search reaches 6 mm). Entries for the same part cover attempts
   one after the other.
 
 :class:`FaultyBackend` wraps the real backend (by delegation) to schedule these each control step;
@@ -174,7 +175,7 @@ class NoisyWorld:
                 self._fail_specs.setdefault(f.part, []).append(f)
         self._attempts: dict[str, int] = {}  # INSERT attempts started, per part
         self._inserting: str | None = None
-        self._failing = False  # the attempt under way sees the shifted receptacle
+        self._failing: Fault | None = None  # the entry forcing the attempt under way
         self.log = FaultLog()
 
     @property
@@ -204,24 +205,25 @@ class NoisyWorld:
         true, off = self._inner.part_pose(name), self._offset(name)
         noisy = Pose(tuple((true.p + off.p).tolist()),
                      tuple(quat_multiply(true.q, off.q).tolist()))
-        if self._inserting is not None and self._failing:
+        if self._inserting is not None and self._failing is not None:
             spec = self._task.part(self._inserting)
             if spec.goal is not None and name == spec.goal.receptacle:
-                shift = 4.0 * joint_clearance(self._task, self._inserting)
+                shift = (self._failing.shift_mm / 1000.0 if self._failing.shift_mm is not None
+                         else 4.0 * joint_clearance(self._task, self._inserting))
                 noisy = Pose(tuple((noisy.p + [shift, 0.0, 0.0]).tolist()), noisy.orientation)
         return noisy
 
-    def _fail_probability(self, part: str, attempt: int) -> float:
-        """Chance that INSERT attempt ``attempt`` (0-based) on ``part`` is forced to fail: the
-        entries for the part (else those for every part) cover their ``attempts`` one after
-        the other, each with its own probability."""
+    def _fail_entry(self, part: str, attempt: int) -> Fault | None:
+        """The entry that covers INSERT attempt ``attempt`` (0-based) on ``part``: the entries
+        for the part (else those for every part) cover their ``attempts`` one after the other,
+        each with its own probability and shift."""
         specs = self._fail_specs.get(part) or self._fail_specs.get(None) or []
         k = attempt
         for f in specs:
             if k < f.attempts:
-                return f.probability
+                return f
             k -= f.attempts
-        return 0.0
+        return None
 
     def refresh(self, names: list[str] | None = None) -> None:
         for n in names if names is not None else list(self._offsets):
@@ -270,12 +272,14 @@ class NoisyWorld:
             self._inserting = part
             k = self._attempts.get(part, 0)
             self._attempts[part] = k + 1
-            p = self._fail_probability(part, k)
+            f = self._fail_entry(part, k)
+            p = f.probability if f is not None else 0.0
             # (no draw for a certain fault: the noise stream stays what it was without one)
-            self._failing = p >= 1.0 or (p > 0.0 and bool(self._rng.random() < p))
-            if self._failing:
+            forced = p >= 1.0 or (p > 0.0 and bool(self._rng.random() < p))
+            self._failing = f if forced else None
+            if forced:
                 t = float(self._clock()) if self._clock is not None else 0.0
                 self.log.add("insert_fail", t, part=part, attempt=k + 1)
         elif kind == "primitive_end":
             self._inserting = None
-            self._failing = False
+            self._failing = None

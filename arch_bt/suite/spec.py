@@ -24,7 +24,7 @@ faults:
   - {kind: grasp_slip, probability: 0.2}
   - {kind: push, at_s: 20.0, part: leg_1, force_n: 15.0, duration_s: 0.1}
   - {kind: knock_out_of_fixture, probability: 0.5}
-  - {kind: insert_fail, part: leg_2, attempts: 1}
+  - {kind: insert_fail, part: leg_2, attempts: 1}   # optional shift_mm (default 4x clearance)
 ```
 """
 
@@ -75,6 +75,10 @@ class Fault:
     force_n: float = 10.0
     duration_s: float = 0.1
     attempts: int = 1  # insert_fail: how many attempts are forced to fail
+    #: insert_fail: how far (mm, along x) the receptacle's estimate is shifted during a forced
+    #: attempt; None: four times the joint's clearance (which INSERT's spiral search, 6 mm in
+    #: reach, often still finds)
+    shift_mm: float | None = None
 
 
 @dataclass(frozen=True)
@@ -145,7 +149,7 @@ def _fault(sec: Section, task_parts: set[str] | None) -> Fault | None:
     allowed = {"grasp_slip": ["probability", "part"],
                "push": ["at_s", "after", "part", "force_n", "duration_s"],
                "knock_out_of_fixture": ["probability", "part", "force_n", "duration_s"],
-               "insert_fail": ["part", "attempts", "probability"]}.get(kind or "", [])
+               "insert_fail": ["part", "attempts", "probability", "shift_mm"]}.get(kind or "", [])
     sec.check_keys(required=["kind"], optional=allowed)
     if kind is None:
         return None
@@ -170,7 +174,8 @@ def _fault(sec: Section, task_parts: set[str] | None) -> Fault | None:
             sec.error("after", f"expected '<PRIMITIVE>:<part>', got {vals['after']!r}")
     if kind == "insert_fail":
         vals["attempts"] = sec.number("attempts", default=1, lo=1, hi=100, integer=True)
-    if any(v is None for k, v in vals.items() if k not in ("part", "at_s", "after")):
+        vals["shift_mm"] = sec.number("shift_mm", default=None, lo=0.5, hi=50.0)
+    if any(v is None for k, v in vals.items() if k not in ("part", "at_s", "after", "shift_mm")):
         return None
     return Fault(**vals)
 
