@@ -448,8 +448,8 @@ def _demo_record(args: argparse.Namespace) -> int:
         return EXIT_CONFIG
     check_suite(suite)
     if args.check:
-        print(f"{args.suite}: ok (suite {suite.name!r}, {suite.total_trials} trials, "
-              f"demonstrator {suite.policy.name})")
+        print(f"{args.suite}: suite {suite.name!r} is valid ({suite.total_trials} trials, "
+              f"demonstrator {suite.policy.name}); nothing recorded")
         return EXIT_OK
     suite = dataclasses.replace(suite, record=True)
     work = args.work or Path("runs") / f"demo_{suite.name}"

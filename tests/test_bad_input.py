@@ -147,6 +147,14 @@ def test_run_check_validates_without_running(tmp_path, capsys):
     assert "policy.options.insert_retry" in err and "insert_retries" in err
 
 
+def test_demo_record_check_validates_without_recording(tmp_path, capsys):
+    out, work = tmp_path / "never.hdf5", tmp_path / "work"
+    assert main(["demo", "record", str(REPO / "scenarios" / "demos" / "stool_regrasp.yaml"),
+                 "--check", "--out", str(out), "--work", str(work)]) == 0
+    assert "suite 'demos_stool_regrasp' is valid (10 trials" in capsys.readouterr().out
+    assert not out.exists() and not work.exists()
+
+
 def test_a_learned_policy_with_a_bad_option_value_is_refused_at_load(tmp_path, capsys):
     bad = _write(tmp_path, "s.yaml", _suite_text(policy={"name": "dit", "options": {
         "checkpoint": str(REPO / "checkpoints" / "arbiter" / "beam.pt"), "params": "maybe"}}))
