@@ -8,7 +8,8 @@ A skill (GRASP, PLACE, MOVE, INSERT, REORIENT, ...) is
 * ``execute(ctx, params)``: a generator that yields once per control step (the caller steps the
   backend in between, or lets the skill do it: see :class:`SkillContext.step`) and finally
   *returns* a :class:`SkillResult`. Failure is a value, never an exception: an expected failure
-  (no IK, planning timeout, grasp slip, jam) is ``SkillResult.failure(reason, message)``.
+  (no IK, planning timeout, grasp slip, jam) is ``SkillResult.failure(reason, message)``, the
+  reason a member of :class:`arch_bt.reasons.Reason`.
 
 Halting is ``generator.close()``: skills put their clean-up (stop the arm) in ``finally``.
 
@@ -21,10 +22,11 @@ import enum
 from collections.abc import Generator, Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 
 from arch_bt.backend import Backend
 from arch_bt.errors import ArchError
+from arch_bt.reasons import Reason, as_reason
 
 
 class Outcome(enum.Enum):
@@ -34,18 +36,32 @@ class Outcome(enum.Enum):
 
 @dataclass(frozen=True)
 class Violation:
-    """A pre- or postcondition that does not hold."""
+    """A pre- or postcondition that does not hold. ``reason`` is a :class:`Reason` (a string
+    that is a code's value is converted; any other string is refused with
+    :class:`~arch_bt.reasons.UnknownReasonError`)."""
 
-    reason: str  # machine-readable code, e.g. "gripper_not_empty", "collision"
+    reason: Reason  # machine-readable code, e.g. Reason.GRIPPER_NOT_EMPTY, Reason.COLLISION
     message: str  # what is wrong, for a person reading the trace
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reason", as_reason(self.reason))
 
 
 @dataclass(frozen=True)
 class SkillResult:
     outcome: Outcome
-    reason: str = ""  # "" on success; a reason code on failure
+    reason: Reason | Literal[""] = ""  # "" on success; a Reason on failure
     message: str = ""
     details: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+
+    def __post_init__(self) -> None:
+        if self.outcome is Outcome.FAILURE:
+            if not self.reason:
+                raise ValueError("a failure needs a reason code (a member of "
+                                 "arch_bt.reasons.Reason)")
+            object.__setattr__(self, "reason", as_reason(self.reason))
+        elif self.reason:
+            raise ValueError(f"a success has no reason code, got {self.reason!r}")
 
     @property
     def ok(self) -> bool:
@@ -56,10 +72,11 @@ class SkillResult:
         return SkillResult(Outcome.SUCCESS, "", message, MappingProxyType(details))
 
     @staticmethod
-    def failure(reason: str, message: str, **details: Any) -> "SkillResult":
-        if not reason:
-            raise ValueError("a failure needs a reason code")
-        return SkillResult(Outcome.FAILURE, reason, message, MappingProxyType(details))
+    def failure(reason: Reason | str, message: str, **details: Any) -> "SkillResult":
+        """A failure with reason code ``reason`` (a :class:`Reason`, or the value of one: an
+        unknown code raises :class:`~arch_bt.reasons.UnknownReasonError`, a ValueError)."""
+        code: Reason | Literal[""] = as_reason(reason) if reason else ""  # "": refused below
+        return SkillResult(Outcome.FAILURE, code, message, MappingProxyType(details))
 
     @staticmethod
     def from_violations(violations: list[Violation]) -> "SkillResult":
@@ -147,7 +164,7 @@ def run_to_completion(run: SkillRun, backend: Backend, max_steps: int | None = N
             steps += 1
             if max_steps is not None and steps >= max_steps:
                 run.close()
-                return SkillResult.failure("timeout", f"exceeded {max_steps} control steps")
+                return SkillResult.failure(Reason.TIMEOUT, f"exceeded {max_steps} control steps")
     except StopIteration as stop:
         result = stop.value
         if not isinstance(result, SkillResult):

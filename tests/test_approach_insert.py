@@ -10,6 +10,7 @@ import pytest
 
 from arch_bt.geometry import Pose
 from arch_bt.grasp import part_in_tcp
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, run_to_completion
 from arch_bt.tasks import load_task
 from arch_bt.tasks.restrict import restrict_task
@@ -34,7 +35,7 @@ class StopAtInsertion(InsertSkill):
 
     def execute(self, ctx, params):
         self.started_at = len(self.tcp_log)
-        return SkillResult.failure("stopped", "test: stop where the insertion would start")
+        return SkillResult.failure(Reason.HALTED, "test: stop where the insertion would start")
         yield  # a generator, like every skill run
 
 
@@ -62,7 +63,7 @@ def test_the_transfer_ends_above_the_hole_and_descends_along_g_axis(backend):
             backend.step()
             tcps.append(backend.ee_pose().p.copy())
     except StopIteration as stop:
-        assert stop.value.reason == "stopped"
+        assert stop.value.reason == Reason.HALTED
     assert inner.started_at is not None, "the insertion never started"
 
     pre = skill.pre_insert_tcp(ctx, skill.Params(part="leg_1", goal=skill.choose_goal(ctx, params)))
@@ -107,7 +108,7 @@ def test_the_arm_arrives_at_the_insertion_with_the_wrist_clear_of_its_limits(bac
     params = skill.Params(part="foot_3")
     assert skill.preconditions(ctx, params) == []
     result = run_to_completion(skill.execute(ctx, params), backend, 4000)
-    assert result.reason == "stopped" and inner.started_at is not None
+    assert result.reason == Reason.HALTED and inner.started_at is not None
     margin = ctx.motion.robot.limit_margin(backend.joint_positions())
     assert margin.min() >= CLEAR_OF_LIMITS, np.round(margin, 3)
 

@@ -11,6 +11,7 @@ import numpy as np
 from arch_bt.backend import Contact
 from arch_bt.engine import Engine, EngineContext
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillRegistry, SkillResult, Violation
 from arch_bt.world import GroundTruthWorld
 from tests.conftest import REPO
@@ -78,7 +79,7 @@ class CountParams:
 
 
 class Count:
-    """Runs ``n`` steps, then succeeds (or fails with ``boom``). Records halts."""
+    """Runs ``n`` steps, then succeeds (or fails with ``timeout``). Records halts."""
 
     name = "COUNT"
     Params = CountParams
@@ -89,7 +90,7 @@ class Count:
         self.finished = 0
 
     def preconditions(self, ctx, params):
-        return [] if params.n >= 0 else [Violation("negative", "n must be >= 0")]
+        return [] if params.n >= 0 else [Violation(Reason.PRECONDITION, "n must be >= 0")]
 
     def execute(self, ctx, params):
         self.started += 1
@@ -99,7 +100,7 @@ class Count:
                 yield
             done = True
             if params.fail:
-                return SkillResult.failure("boom", "told to fail")
+                return SkillResult.failure(Reason.TIMEOUT, "told to fail")
             return SkillResult.success()
         finally:
             if done:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import pytest
 from arch_bt.engine import TREE_SCHEMA, TraceWriter, read_trace, run_episode
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, Violation
 from tests.conftest import REPO
 from tests.test_engine_fakes import fake_context, fake_engine, write_tree
@@ -53,7 +54,7 @@ def test_retry_runs_the_child_at_most_attempts_times(tmp_path, attempts, expect_
         """)
     assert res.ok is ok and count.started == expect_runs
     ends = trace.of_type("primitive_end")
-    assert [e["reason"] for e in ends] == ["boom"] * expect_runs
+    assert [e["reason"] for e in ends] == ["timeout"] * expect_runs
 
 
 def test_retry_stops_at_the_first_success(tmp_path):
@@ -153,7 +154,7 @@ class _Liar:
         return SkillResult.success()
 
     def postconditions(self, ctx, params):
-        return [Violation("not_there", "the part is not where it should be")]
+        return [Violation(Reason.PLACE_ERROR, "the part is not where it should be")]
 
 
 def test_postconditions_and_skill_exceptions_become_failures_with_reasons(tmp_path):
@@ -169,7 +170,7 @@ def test_postconditions_and_skill_exceptions_become_failures_with_reasons(tmp_pa
               - primitive: {skill: BROKEN}
         """, engine=(eng, count))
     ends = trace.of_type("primitive_end")
-    assert (ends[0]["reason"], ends[0]["stage"]) == ("not_there", "postconditions")
+    assert (ends[0]["reason"], ends[0]["stage"]) == ("place_error", "postconditions")
     assert ends[1]["reason"] == "skill_error" and "encoder exploded" in ends[1]["message"]
     assert not res.ok and "BROKEN(): skill_error" in res.reason
 

@@ -4,6 +4,7 @@ from dataclasses import dataclass
 
 import pytest
 
+from arch_bt.reasons import Reason
 from arch_bt.skill import (Outcome, SkillRegistry, SkillRegistryError, SkillResult, Violation,
                            run_to_completion)
 
@@ -27,7 +28,7 @@ class Count:
         self.stopped = False
 
     def preconditions(self, ctx, params):
-        return [] if params.n >= 0 else [Violation("negative", "n must be >= 0")]
+        return [] if params.n >= 0 else [Violation(Reason.PRECONDITION, "n must be >= 0")]
 
     def execute(self, ctx, params):
         try:
@@ -55,8 +56,10 @@ def test_a_skill_over_its_step_budget_is_halted_and_reported_as_timeout():
 
 
 def test_violations_become_a_failure_with_the_first_reason():
-    res = SkillResult.from_violations([Violation("a", "first"), Violation("b", "second")])
-    assert res.reason == "a" and "first; second" == res.message
+    res = SkillResult.from_violations([Violation(Reason.NOT_HOLDING, "first"),
+                                       Violation(Reason.PREREQUISITES, "second")])
+    assert res.reason is Reason.NOT_HOLDING and "first; second" == res.message
+    assert res.details["violations"] == ("not_holding", "prerequisites")
     with pytest.raises(ValueError):
         SkillResult.failure("", "no reason")
 
