@@ -28,6 +28,7 @@ from arch_bt.demo.schema import (
     vec_pose,
 )
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 
 
 @dataclass
@@ -127,7 +128,7 @@ class DemoRecorder:
             if step is not None:
                 step.node, step.index = data.get("node_key"), data.get("index")
                 if data.get("choice") is None:
-                    step.outcome_reason = "gave_up"
+                    step.outcome_reason = Reason.GAVE_UP
                 self._open_primitive = step if data.get("choice") is not None else None
         elif kind == "primitive_start" and self._open_primitive is not None:
             step = self._open_primitive

@@ -43,6 +43,7 @@ from arch_bt.engine.conditions import goal_relative_to_receptacle
 from arch_bt.engine.nodes import ConditionLeaf, PrimitiveLeaf, Runtime
 from arch_bt.engine.refs import interpolate
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from arch_bt.skill import Violation
 
 Status = common.Status
@@ -149,7 +150,8 @@ class ArbiterPolicy(Protocol):
 
 
 #: violations that only restate the bookkeeping (the trace gives their reason, not the message)
-_BOOKKEEPING = frozenset({"not_holding", "gripper_not_empty", "prerequisites", "dependencies"})
+_BOOKKEEPING = frozenset({Reason.NOT_HOLDING, Reason.GRIPPER_NOT_EMPTY, Reason.PREREQUISITES,
+                          Reason.DEPENDENCIES})
 
 
 def _why(option: Option) -> dict[str, str]:
@@ -191,21 +193,23 @@ def check_skill_params(entry: "PrimitiveLeaf", values: Mapping[str, Any]) -> str
         hints = {}
     for k, v in values.items():
         if k not in fields:
-            return (f"invalid_params: {entry.skill_name} has no parameter {k!r}; parameters: "
-                    f"{', '.join(fields)}")
+            return (f"{Reason.INVALID_PARAMS}: {entry.skill_name} has no parameter {k!r}; "
+                    f"parameters: {', '.join(fields)}")
         if k == "part":
-            return "invalid_params: the part is an argument of the option, not a parameter"
+            return (f"{Reason.INVALID_PARAMS}: the part is an argument of the option, not a "
+                    "parameter")
         allowed = (typing.get_args(hints[k]) or (hints[k],)) if k in hints else ()
         if v is None and type(None) in allowed:
             continue
         if Pose in allowed:
             if not isinstance(v, Pose):
-                return (f"invalid_params: {entry.skill_name}.{k} must be a Pose, got "
+                return (f"{Reason.INVALID_PARAMS}: {entry.skill_name}.{k} must be a Pose, got "
                         f"{type(v).__name__}")
         elif float in allowed or int in allowed:
             if isinstance(v, bool) or not isinstance(v, (int, float)) \
                     or not math.isfinite(float(v)):
-                return f"invalid_params: {entry.skill_name}.{k} must be a finite number, got {v!r}"
+                return (f"{Reason.INVALID_PARAMS}: {entry.skill_name}.{k} must be a finite number, "
+                        f"got {v!r}")
     return ""
 
 
@@ -294,7 +298,7 @@ class Arbiter(py_trees.composites.Composite):
         if not spent or not any(o.feasible and o.key not in spent for o in options):
             return options
         return [dataclasses.replace(o, feasible=False, violations=o.violations + (Violation(
-            "retry_limit", f"failed {spent[o.key]} times in a row (retry_limit of {o.skill}: "
+            Reason.RETRY_LIMIT, f"failed {spent[o.key]} times in a row (retry_limit of {o.skill}: "
             f"{self.retry_limit[o.skill]}): try something else first"),)) if o.key in spent else o
             for o in options]
 
@@ -321,10 +325,10 @@ class Arbiter(py_trees.composites.Composite):
                 self.stop(Status.SUCCESS)
                 return False
         if self._decisions >= self.max_decisions:
-            self._fail(f"decision_budget: {self.max_decisions} decisions without success")
+            self._fail(f"{Reason.DECISION_BUDGET}: {self.max_decisions} decisions without success")
             return False
         if self.policy is None:
-            self._fail("no_policy: no policy bound to arbiter slot " + repr(self.policy_slot))
+            self._fail(f"{Reason.NO_POLICY}: no policy bound to arbiter slot {self.policy_slot!r}")
             return False
         for entry in self._entry:  # a past decision's parameters do not carry over
             if entry is not None:
@@ -335,25 +339,26 @@ class Arbiter(py_trees.composites.Composite):
             decision = self.policy.decide(obs, options, tuple(self.history))
         except Exception as e:  # noqa: BLE001 - a policy bug ends this arbiter, not the suite
             log.exception("policy %s raised", getattr(self.policy, "name", "?"))
-            decision = Decision.give_up(f"policy_error: {type(e).__name__}: {e}")
+            decision = Decision.give_up(f"{Reason.POLICY_ERROR}: {type(e).__name__}: {e}")
         self._decisions += 1
         chosen = next((o for o in options if o.key == decision.choice), None)
         args = dict(chosen.args) if chosen else {}
         problem = ""
         if decision.choice is not None and chosen is None:
-            problem = f"invalid_decision: {decision.choice!r} is not an option"
+            problem = f"{Reason.INVALID_DECISION}: {decision.choice!r} is not an option"
         elif chosen is not None:
             for k, v in decision.params.items():
                 if k not in chosen.args:
-                    problem = f"invalid_decision: {chosen.key} takes no argument {k!r}"
+                    problem = f"{Reason.INVALID_DECISION}: {chosen.key} takes no argument {k!r}"
                 elif v not in self._domain(self.args[k]):
-                    problem = f"invalid_decision: {v!r} is not in the domain of {k!r}"
+                    problem = f"{Reason.INVALID_DECISION}: {v!r} is not in the domain of {k!r}"
                 else:
                     args[k] = v
             if not problem and decision.skill_params:
                 entry = self._entry[chosen.index]
-                problem = ("invalid_params: the option has no primitive to take parameters"
-                           if entry is None else check_skill_params(entry, decision.skill_params))
+                problem = (f"{Reason.INVALID_PARAMS}: the option has no primitive to take "
+                           "parameters" if entry is None
+                           else check_skill_params(entry, decision.skill_params))
         ctx.events.emit(
             "decision", self, index=len(self.history), policy=getattr(self.policy, "name", "?"),
             trigger=trigger, last_failure=last_failure, observation=obs.summary(),
@@ -365,7 +370,7 @@ class Arbiter(py_trees.composites.Composite):
             skill_params=dict(decision.skill_params), policy_info=dict(decision.info),
             reason=decision.reason or problem)
         if decision.choice is None:
-            self._fail(f"policy_gave_up: {decision.reason or 'no reason given'}")
+            self._fail(f"{Reason.POLICY_GAVE_UP}: {decision.reason or 'no reason given'}")
             return False
         if problem:
             self._fail(problem)
@@ -424,7 +429,7 @@ class Arbiter(py_trees.composites.Composite):
             else:
                 self._failures += 1
                 if self._failures > self.max_failures:
-                    self._fail(f"too_many_failures: {self._failures} (last: {reason})")
+                    self._fail(f"{Reason.TOO_MANY_FAILURES}: {self._failures} (last: {reason})")
                     yield self
                     return
                 self._trigger = ("after_failure", reason)

@@ -25,6 +25,7 @@ from py_trees import common
 
 from arch_bt.engine.context import EngineContext, EngineError
 from arch_bt.engine.refs import Ref, resolve
+from arch_bt.reasons import Reason
 from arch_bt.skill import Skill, SkillResult, Violation
 
 log = logging.getLogger(__name__)
@@ -137,7 +138,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
         try:
             params = self.make_params(overrides)
         except Exception as e:  # noqa: BLE001 - a bad value is a reason, not a crash
-            return [Violation("bad_params", f"{type(e).__name__}: {e}")]
+            return [Violation(Reason.BAD_PARAMS, f"{type(e).__name__}: {e}")]
         return list(self.skill.preconditions(self.runtime.require(), params))
 
     # --- lifecycle -----------------------------------------------------------------------------
@@ -150,7 +151,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
         except Exception as e:  # noqa: BLE001
             self.last_params = {}
             self._emit_start(ctx)
-            self._result = SkillResult.failure("bad_params", f"{type(e).__name__}: {e}")
+            self._result = SkillResult.failure(Reason.BAD_PARAMS, f"{type(e).__name__}: {e}")
             self._stage = "params"
             return
         self.last_params = {k: getattr(params, k) for k in getattr(params, "__dataclass_fields__", {})}
@@ -179,7 +180,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
                 result = stop.value
                 if not isinstance(result, SkillResult):
                     result = SkillResult.failure(
-                        "bad_skill_result", f"{self.skill_name} returned {result!r}")
+                        Reason.BAD_SKILL_RESULT, f"{self.skill_name} returned {result!r}")
                 elif result.ok:
                     post = self.skill.postconditions(ctx, self._params)
                     if post:
@@ -189,7 +190,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
             except Exception as e:  # noqa: BLE001 - a skill bug must not kill the episode
                 log.exception("skill %s raised", self.skill_name)
                 self._run = None
-                self._result = SkillResult.failure("skill_error", f"{type(e).__name__}: {e}")
+                self._result = SkillResult.failure(Reason.SKILL_ERROR, f"{type(e).__name__}: {e}")
         return self._finish()
 
     def _finish(self) -> Status:
@@ -213,7 +214,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
             be.command_joint_positions(be.joint_positions())  # and hold the arm, always
             self.feedback_message = "halted"
             ctx.events.emit("primitive_end", self, skill=self.skill_name, outcome="halted",
-                            reason="halted", message="halted by a parent", stage="execute",
+                            reason=Reason.HALTED, message="halted by a parent", stage="execute",
                             steps=self.steps, details={})
         self._run = None
 

@@ -31,6 +31,7 @@ import numpy as np
 from arch_bt.engine.arbiter import Decision, DecisionRecord, Observation, Option
 from arch_bt.engine.conditions import insertion_error
 from arch_bt.errors import ArchError
+from arch_bt.reasons import Reason
 
 log = logging.getLogger(__name__)
 
@@ -343,10 +344,10 @@ class KeyboardPolicy:
             self.stdout.flush()
             line = self.stdin.readline()
             if not line:
-                return Decision.give_up("operator_quit: end of input")
+                return Decision.give_up(f"{Reason.OPERATOR_QUIT}: end of input")
             text = line.strip()
             if text.lower() in ("q", "quit", "exit"):
-                return Decision.give_up("operator_quit")
+                return Decision.give_up(Reason.OPERATOR_QUIT)
             o = self._parse(text, options)
             if o is None:
                 self._say(f"  not an option: {text!r}")
@@ -355,7 +356,7 @@ class KeyboardPolicy:
                 self._say(f"  note: {o.key} is infeasible; running it anyway")
             return Decision(o.key, {}, {x.key: float(x.key == o.key) for x in options},
                             "operator")
-        return Decision.give_up("operator_quit: too many invalid inputs")
+        return Decision.give_up(f"{Reason.OPERATOR_QUIT}: too many invalid inputs")
 
     @staticmethod
     def _parse(text: str, options: Sequence[Option]) -> Option | None:

@@ -20,6 +20,7 @@ from arch_bt.engine.arbiter import Arbiter, ArbiterPolicy
 from arch_bt.engine.build import EngineTree
 from arch_bt.engine.context import EngineContext
 from arch_bt.engine.trace import TRACE_SCHEMA, TraceWriter, code_version
+from arch_bt.reasons import Reason
 
 log = logging.getLogger(__name__)
 Status = common.Status
@@ -184,7 +185,7 @@ def run_episode(tree: EngineTree, ctx: EngineContext,
                 reason = root.feedback_message or _deepest_failure(tree)
                 break
             if clock.tick + 1 >= horizon:
-                reason = f"horizon: still running after {horizon} ticks"
+                reason = f"{Reason.HORIZON}: still running after {horizon} ticks"
                 root.stop(Status.INVALID)  # halts the running primitive: the arm stops
                 tracer.after_tick()
                 break
@@ -192,7 +193,7 @@ def run_episode(tree: EngineTree, ctx: EngineContext,
             clock.tick += 1
     except Exception as e:  # noqa: BLE001 - recorded, logged, and the suite goes on
         log.exception("engine loop failed at tick %d", clock.tick)
-        reason = f"engine_error: {type(e).__name__}: {e}"
+        reason = f"{Reason.ENGINE_ERROR}: {type(e).__name__}: {e}"
         try:
             if root.status == Status.RUNNING:
                 root.stop(Status.INVALID)

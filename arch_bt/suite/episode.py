@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from arch_bt.reasons import Reason
 from arch_bt.suite.metrics import Attempt, TrialRecord
 from arch_bt.suite.spec import SuiteSpec
 
@@ -167,7 +168,7 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
             writer.close()
         trace = read_trace(trace_path)
         verdict = () if ok or not result.ok else (
-            "not_assembled: booked done but truly out of tolerance: " + ", ".join(short),)
+            f"{Reason.NOT_ASSEMBLED}: booked done but truly out of tolerance: " + ", ".join(short),)
         shortest = task.total_shortest_path_length(
             {n: scene.placements[n].orientation for n in task.movable_parts})
         attempts = attempts_from_trace(trace)

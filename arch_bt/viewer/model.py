@@ -18,6 +18,7 @@ from typing import Any
 
 from arch_bt.engine.report import count_status, new_node_stats
 from arch_bt.engine.trace import Trace
+from arch_bt.reasons import Reason
 
 log = logging.getLogger(__name__)
 
@@ -298,7 +299,7 @@ def _failures(trace: Trace, decisions: list[DecisionView], bars: list[Bar],
     out = [Failure(b.t1, "primitive", f"{b.skill}({b.params.get('part', '')})".replace("()", ""),
                    b.reason, f"[{b.stage}] {b.message}" if b.stage else b.message, b.node)
            for b in bars if b.outcome == "failure"]
-    out += [Failure(d.t, "policy", f"decision #{d.index}", "policy_gave_up", d.reason, d.node)
+    out += [Failure(d.t, "policy", f"decision #{d.index}", Reason.POLICY_GAVE_UP, d.reason, d.node)
             for d in decisions if d.outcome == "gave_up"]
     faults: list[dict[str, Any]] = []
     for r in trace.of_type("faults"):
