@@ -29,6 +29,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
 from skills.cartesian import linear
@@ -146,7 +147,8 @@ class ApproachAndInsert:
         """The preconditions, and ``params`` with the goal this attempt takes."""
         if self._lost_grip(ctx, params):
             return params, []
-        out = [v for v in self.insert.preconditions(ctx, params) if v.reason != "not_at_pre_insert"]
+        out = [v for v in self.insert.preconditions(ctx, params)
+               if v.reason != Reason.NOT_AT_PRE_INSERT]
         if out:
             return params, out
         mo = services_of(ctx)
@@ -157,7 +159,7 @@ class ApproachAndInsert:
         target = self.pre_insert_tcp(ctx, params)
         tilt = self._grasp_tilt_deg(target, params.goal)
         if tilt > MAX_GRASP_TILT_DEG:
-            return params, [Violation("side_grasp", (
+            return params, [Violation(Reason.SIDE_GRASP, (
                 f"INSERT {params.part}: the hand holds it {tilt:.0f} deg off the insertion axis "
                 f"(at most {MAX_GRASP_TILT_DEG:.0f}): reorient it, or put it down and grasp it "
                 "from above"))]
@@ -176,7 +178,8 @@ class ApproachAndInsert:
         be = ctx.backend
         if self._lost_grip(ctx, params):
             return self._slipped(ctx, params)
-        if [v for v in self.insert.preconditions(ctx, params) if v.reason == "not_at_pre_insert"]:
+        if [v for v in self.insert.preconditions(ctx, params)
+                if v.reason == Reason.NOT_AT_PRE_INSERT]:
             params, violations = self._prepare(ctx, params)
             if violations:
                 return SkillResult.from_violations(violations)
@@ -222,11 +225,12 @@ class ApproachAndInsert:
         """The robot notices the slip: the hand is empty, and the part must be found again."""
         ctx.world.state.held = None
         ctx.world.refresh([params.part])
-        return SkillResult.failure("grasp_slip", f"{params.part} slipped out of the hand "
+        return SkillResult.failure(Reason.GRASP_SLIP, f"{params.part} slipped out of the hand "
                                    f"(fingers at {ctx.backend.gripper_width() * 1000:.1f} mm)")
 
     def _off_pre_insert(self, ctx: Any, params: InsertParams) -> bool:
-        return any(v.reason == "not_at_pre_insert" for v in self.insert.preconditions(ctx, params))
+        return any(v.reason == Reason.NOT_AT_PRE_INSERT
+                   for v in self.insert.preconditions(ctx, params))
 
     @staticmethod
     def _near_axis(tcp: Pose, target: Pose) -> bool:

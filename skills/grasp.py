@@ -30,6 +30,7 @@ from typing import ClassVar
 import numpy as np
 
 from arch_bt.geometry import Pose, matrix_to_quat
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from skills.cartesian import ForceGuard, MoveOutcome
 from skills.kinematics import CLEAR_OF_LIMITS
@@ -176,29 +177,31 @@ class Grasp:
             return None, missing_services()
         task = ctx.task
         if params.part not in task.movable_parts:
-            return None, [Violation("precondition", f"{params.part!r} is not a movable part of {task.name!r}")]
+            return None, [Violation(Reason.PRECONDITION, f"{params.part!r} is not a movable part of {task.name!r}")]
         held = ctx.world.state.held
         if held is not None:
-            return None, [Violation("gripper_not_empty", f"the gripper already holds {held!r}")]
+            return None, [Violation(Reason.GRIPPER_NOT_EMPTY,
+                                    f"the gripper already holds {held!r}")]
         missing = [d for d in task.prerequisites(params.part) if d not in ctx.world.state.done]
         if missing:
-            return None, [Violation("dependencies", f"{params.part!r} needs {', '.join(missing)} first")]
+            return None, [Violation(Reason.DEPENDENCIES, f"{params.part!r} needs {', '.join(missing)} first")]
         if params.part in ctx.world.state.done:
-            return None, [Violation("precondition", f"{params.part!r} is already assembled")]
+            return None, [Violation(Reason.PRECONDITION, f"{params.part!r} is already assembled")]
         mo.sync(ctx.world, ctx.backend)
         cands, why = grasp_candidates(ctx, params.part, params.site)
         if not cands:
-            return None, [Violation("grasp_pose", why)]
+            return None, [Violation(Reason.GRASP_POSE, why)]
         kind = task.part(params.part).cad.kind
         approach = params.approach if params.approach is not None else APPROACH_BY_KIND.get(kind, DEFAULT_APPROACH)
         fingers = [(f, params.part) for f in mo.collision.finger_links]
-        last = [Violation("no_ik", "no grasp candidate")]
+        last = [Violation(Reason.NO_IK, "no grasp candidate")]
         plans: list[tuple[GraspPlan, float]] = []
         for tcp, width, mode, shift in cands:
             if plans and shift != plans[-1][1]:
                 break  # a grasp at the site itself, if any is feasible, beats a shifted one
             if width > ctx.task.workcell.gripper.max_width - 0.01:
-                last = [Violation("grasp_pose", f"span {width * 1000:.0f} mm exceeds the gripper")]
+                last = [Violation(Reason.GRASP_POSE,
+                                  f"span {width * 1000:.0f} mm exceeds the gripper")]
                 continue
             pre_z = max(tcp.p[2] + approach, self._clear_height(ctx, params.part, tcp.p) + 0.03)
             pre = Pose((float(tcp.p[0]), float(tcp.p[1]), float(pre_z)), tcp.orientation)
@@ -214,7 +217,7 @@ class Grasp:
             if accept is not None:
                 refused = accept(tcp)
                 if refused:
-                    last = [Violation("grasp_pose", f"refused by the next step: {refused}")]
+                    last = [Violation(Reason.GRASP_POSE, f"refused by the next step: {refused}")]
                     continue
             plan = GraspPlan(tcp, pre, a.solutions[0], g.solutions[0], width, mode)
             if self._limit_margin(mo, plan) >= JOINT_MARGIN:
@@ -279,9 +282,9 @@ class Grasp:
             m = yield from linear(be, plan.tcp, speed=params.approach_speed,
                                   guard=ForceGuard(threshold=10.0))
             if m.outcome is MoveOutcome.FORCE_GUARD:
-                return SkillResult.failure("collision", f"unexpected contact on approach ({m.peak_force:.1f} N)")
+                return SkillResult.failure(Reason.COLLISION, f"unexpected contact on approach ({m.peak_force:.1f} N)")
             if m.outcome is not MoveOutcome.REACHED:
-                return SkillResult.failure("no_ik" if m.outcome is MoveOutcome.NO_IK else "tracking_error",
+                return SkillResult.failure(Reason.NO_IK if m.outcome is MoveOutcome.NO_IK else Reason.TRACKING_ERROR,
                                            f"approach ended {m.outcome.value}")
             be.gripper_command(0.0, force)
             prev = be.gripper_width()
@@ -295,7 +298,7 @@ class Grasp:
             if abs(width - plan.width) > params.width_tol:
                 be.gripper_command(self._open_width(ctx, plan.width), force)
                 yield from wait(20)
-                return SkillResult.failure("grasp_missed", f"fingers closed to {width * 1000:.1f} mm, "
+                return SkillResult.failure(Reason.GRASP_MISSED, f"fingers closed to {width * 1000:.1f} mm, "
                                            f"expected {plan.width * 1000:.1f} mm", width=width)
             # The grasp is booked from the pose the approach was planned on (a frame taken
             # now, with the fingers around the part, is biased: a leg estimated 10 mm low,
@@ -315,7 +318,7 @@ class Grasp:
                 drift = (tcp1.inverse() @ pose1).distance_to(in_hand0)[0]
                 if rose < (tcp1.p[2] - tcp0.p[2]) - params.slip_tol or drift > params.slip_tol:
                     yield from self._let_go(ctx, tcp0, params)
-                    return SkillResult.failure("grasp_slip", f"part rose {rose * 1000:.1f} mm with the hand "
+                    return SkillResult.failure(Reason.GRASP_SLIP, f"part rose {rose * 1000:.1f} mm with the hand "
                                                f"({(tcp1.p[2] - tcp0.p[2]) * 1000:.1f} mm), moved "
                                                f"{drift * 1000:.1f} mm in the hand", rose=rose, drift=drift)
                 tcp_from_part = tcp1.inverse() @ pose1
@@ -329,7 +332,7 @@ class Grasp:
                     ctx.world.part_pose(params.part).p[2] - z0 < 0.5 * (tcp1.p[2] - tcp0.p[2])
                 if stayed or abs(width - plan.width) > params.width_tol:
                     yield from self._let_go(ctx, tcp0, params)
-                    return SkillResult.failure("grasp_slip", f"{params.part} seen where it was, or the "
+                    return SkillResult.failure(Reason.GRASP_SLIP, f"{params.part} seen where it was, or the "
                                                f"fingers at {width * 1000:.1f} mm (span "
                                                f"{plan.width * 1000:.1f} mm)", width=width)
                 tcp_from_part = in_hand0
@@ -361,14 +364,14 @@ class Grasp:
     def postconditions(self, ctx, params) -> list[Violation]:
         """The part is between the fingers (opening ~ its span) and held above where it was."""
         if ctx.world.state.held != params.part:
-            return [Violation("grasp_missed", f"{params.part!r} is not held")]
+            return [Violation(Reason.GRASP_MISSED, f"{params.part!r} is not held")]
         mo = services_of(ctx)
         if mo is None:
             return missing_services()
         be = ctx.backend
         in_hand = be.ee_pose().inverse() @ ctx.world.part_pose(params.part)
         if mo.tcp_from_held is not None and in_hand.distance_to(mo.tcp_from_held)[0] > params.slip_tol:
-            return [Violation("grasp_slip", "the part moved in the hand")]
+            return [Violation(Reason.GRASP_SLIP, "the part moved in the hand")]
         if be.gripper_width() < 0.002:
-            return [Violation("grasp_missed", "the fingers are closed on nothing")]
+            return [Violation(Reason.GRASP_MISSED, "the fingers are closed on nothing")]
         return []

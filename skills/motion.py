@@ -24,12 +24,14 @@ import logging
 import math
 from collections.abc import Generator
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
 from arch_bt.backend import Backend
 from arch_bt.cad.registry import build_part
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, Violation
 from arch_bt.tasks import TaskSpec
 from skills.cartesian import ForceGuard, MoveOutcome, MoveResult, hold_position, linear
@@ -58,7 +60,7 @@ class MotionConfig:
 @dataclass(frozen=True)
 class IKAnswer:
     solutions: tuple[np.ndarray, ...]  # collision-free, best (closest to the seed) first
-    reason: str  # "" | "no_ik" | "collision"
+    reason: Reason | Literal[""]  # "" | Reason.NO_IK | Reason.COLLISION
     message: str
 
     @property
@@ -167,7 +169,8 @@ class MotionServices:
         solution at all; ``collision``: every solution collides."""
         wc = self.task.workcell
         if not wc.robot.within_reach(pose.p, margin=-0.02):
-            return IKAnswer((), "no_ik", f"target {np.round(pose.p, 3).tolist()} is beyond reach")
+            return IKAnswer((), Reason.NO_IK,
+                            f"target {np.round(pose.p, 3).tolist()} is beyond reach")
         w = self.width if width is None else width
         rng = np.random.default_rng(abs(hash(pose.position)) % (2**32))
         seeds = [seed if seed is not None else backend.joint_positions(), np.array(wc.robot.home)]
@@ -196,9 +199,9 @@ class MotionServices:
             found.sort(key=cost)
             return IKAnswer(tuple(found), "", f"{len(found)} collision-free solutions")
         if colliding:
-            return IKAnswer((), "collision", "every IK solution collides: "
+            return IKAnswer((), Reason.COLLISION, "every IK solution collides: "
                             + ", ".join(str(p) for p in last_pairs))
-        return IKAnswer((), "no_ik", f"no IK solution for {np.round(pose.p, 3).tolist()}")
+        return IKAnswer((), Reason.NO_IK, f"no IK solution for {np.round(pose.p, 3).tolist()}")
 
     # ------------------------------------------------------------------ timing
     def time_path(self, path: np.ndarray, dt: float) -> Trajectory:
@@ -224,7 +227,7 @@ def services_of(ctx) -> MotionServices | None:
 
 
 def missing_services() -> list[Violation]:
-    return [Violation("precondition", "ctx.motion (MotionServices) is required by motion primitives")]
+    return [Violation(Reason.PRECONDITION, "ctx.motion (MotionServices) is required by motion primitives")]
 
 
 # ---------------------------------------------------------------------- execution generators
@@ -259,10 +262,10 @@ def plan_and_execute(ctx, goals: tuple[np.ndarray, ...], algorithm: str | None =
             yield  # the tree keeps ticking while the planner works
         res = job.result
         if not res.ok:
-            failure = SkillResult.failure(res.reason or "no_plan", res.message,
+            failure = SkillResult.failure(res.reason or Reason.NO_PLAN, res.message,
                                           planning_s=res.planning_s, checks=res.checks,
                                           queries=attempt + 1)
-            if res.reason == "collision":  # the start or every goal collides: no query helps
+            if res.reason == Reason.COLLISION:  # the start or every goal collides: no query helps
                 return failure
             continue
         try:
@@ -272,10 +275,11 @@ def plan_and_execute(ctx, goals: tuple[np.ndarray, ...], algorithm: str | None =
                 traj = mo.time_path(densify(res.path, mo.planner.config.check_step), be.control_dt)
                 bad = mo.trajectory_is_valid(traj)
         except TimingError as e:  # an expected failure of this motion, not of the episode
-            failure = SkillResult.failure("no_plan", f"timing: {e}", queries=attempt + 1)
+            failure = SkillResult.failure(Reason.NO_PLAN, f"timing: {e}", queries=attempt + 1)
             continue
         if bad >= 0:
-            failure = SkillResult.failure("no_plan", f"timed trajectory collides at sample {bad} "
+            failure = SkillResult.failure(Reason.NO_PLAN,
+                                          f"timed trajectory collides at sample {bad} "
                                           f"(also re-timed densely)", queries=attempt + 1)
             continue
         out = yield from follow(be, traj, mo.config)
@@ -297,7 +301,7 @@ def follow(backend: Backend, traj: Trajectory, config: MotionConfig) -> Generato
             backend.command_joint_positions(traj.q[k])
             yield
             if mon.update(traj, k, backend.joint_positions()):
-                return SkillResult.failure("tracking_error",
+                return SkillResult.failure(Reason.TRACKING_ERROR,
                                            f"joints {mon.worst:.3f} rad off the reference at "
                                            f"sample {k}/{len(traj)}", tracking_worst=mon.worst)
         goal = traj.q[-1]

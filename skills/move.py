@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from skills.motion import missing_services, plan_and_execute, services_of
 
@@ -33,7 +34,7 @@ class Move:
         if mo is None:
             return missing_services(), ()
         if not isinstance(params.goal, Pose):
-            return [Violation("precondition", f"MOVE goal must be a Pose, got {type(params.goal).__name__}")], ()
+            return [Violation(Reason.PRECONDITION, f"MOVE goal must be a Pose, got {type(params.goal).__name__}")], ()
         mo.sync(ctx.world, ctx.backend)
         ans = mo.ik(ctx.backend, params.goal)
         if not ans.ok:
@@ -61,5 +62,5 @@ class Move:
             return missing_services()
         dt, dr = ctx.backend.ee_pose().distance_to(params.goal)
         if dt > mo.config.goal_tol_pos or dr > mo.config.goal_tol_rot:
-            return [Violation("not_at_goal", f"TCP {dt * 1000:.1f} mm / {dr:.3f} rad from the goal")]
+            return [Violation(Reason.NOT_AT_GOAL, f"TCP {dt * 1000:.1f} mm / {dr:.3f} rad from the goal")]
         return []

@@ -25,6 +25,7 @@ from typing import ClassVar
 import numpy as np
 
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from arch_bt.spawn import footprint
 from skills.cartesian import ForceGuard, MoveOutcome
@@ -74,16 +75,17 @@ class Place:
         if mo is None:
             return None, missing_services()
         if ctx.world.state.held != params.part:
-            return None, [Violation("not_holding", f"the gripper holds {ctx.world.state.held!r}, "
+            return None, [Violation(Reason.NOT_HOLDING,
+                                    f"the gripper holds {ctx.world.state.held!r}, "
                                     f"not {params.part!r}")]
         if params.pose is not None and not isinstance(params.pose, Pose):
-            return None, [Violation("precondition", "PLACE pose must be a Pose (or none: put down)")]
+            return None, [Violation(Reason.PRECONDITION, "PLACE pose must be a Pose (or none: put down)")]
         mo.sync(ctx.world, ctx.backend)
         if params.pose is None:
             return self._put_down(ctx, mo, params)
         missing = [d for d in ctx.task.prerequisites(params.part) if d not in ctx.world.state.done]
         if missing and params.part in ctx.task.movable_parts and _is_goal(ctx, params):
-            return None, [Violation("dependencies", f"{params.part!r} needs {', '.join(missing)} first")]
+            return None, [Violation(Reason.DEPENDENCIES, f"{params.part!r} needs {', '.join(missing)} first")]
         reached = self._reach(ctx, mo, params.pose, params)
         if isinstance(reached, Violation):
             return None, [reached]
@@ -127,7 +129,7 @@ class Place:
             def reachable(pose: Pose) -> str:
                 r = self._reach(ctx, mo, pose, params)
                 if isinstance(r, Violation):  # the colliding pair says what is in the way
-                    pair = r.message.rsplit(": ", 1)[-1] if r.reason == "collision" else ""
+                    pair = r.message.rsplit(": ", 1)[-1] if r.reason == Reason.COLLISION else ""
                     return f"{r.reason} ({pair})" if pair else r.reason
                 reached.append(r)
                 return ""
@@ -138,7 +140,7 @@ class Place:
                                obstacles, self.put_down)
             found, why = choose_put_down(cands, reachable, self.put_down)
             if found is None:
-                self._memo[key] = (None, [Violation("no_put_down", f"put down {params.part}: {why}")])
+                self._memo[key] = (None, [Violation(Reason.NO_PUT_DOWN, f"put down {params.part}: {why}")])
             else:
                 self._memo[key] = ((found.pose, *reached[-1]), [])
             if len(self._memo) > 16:
@@ -187,7 +189,8 @@ class Place:
             ctx.world.state.held = None
             ctx.world.refresh([params.part])
             ctx.motion.detach(ctx.world.part_pose(params.part))
-            return SkillResult.failure("not_in_hand", f"{params.part} was booked as held but is "
+            return SkillResult.failure(Reason.NOT_IN_HAND,
+                                       f"{params.part} was booked as held but is "
                                        "not in the hand: opened it")
         targets, violations = self._targets(ctx, params)
         if violations:
@@ -206,7 +209,7 @@ class Place:
             m = yield from linear(be, _raised(tcp, -params.press), speed=params.speed,
                                   guard=ForceGuard(threshold=6.0))
             if m.outcome is MoveOutcome.NO_IK:
-                return SkillResult.failure("no_ik", "descent left the reachable space")
+                return SkillResult.failure(Reason.NO_IK, "descent left the reachable space")
             width = be.gripper_width()
             opened = yield from self._open(be, min(g.max_width, width + 0.02), g.grasp_force)
             if not opened:
@@ -234,7 +237,7 @@ class Place:
         if target is None:
             target = self._spot.get(params.part)
             if target is None:
-                return [Violation("place_error", f"{params.part!r} was never put down")]
+                return [Violation(Reason.PLACE_ERROR, f"{params.part!r} was never put down")]
             tol_pos, tol_rot = params.put_down_tol_pos, params.put_down_tol_rot_deg
         ctx.world.refresh([params.part])
         pose = ctx.world.part_pose(params.part)
@@ -244,10 +247,10 @@ class Place:
         # star standing in the fixture came back 144 deg "off", a fifth turn twice)
         dr = geom.rotation_error(pose.rotation, target.rotation)
         if dt > tol_pos or dr > math.radians(tol_rot):
-            return [Violation("place_error", f"part rests {dt * 1000:.1f} mm / {math.degrees(dr):.1f} deg "
+            return [Violation(Reason.PLACE_ERROR, f"part rests {dt * 1000:.1f} mm / {math.degrees(dr):.1f} deg "
                               "from the place pose")]
         if ctx.world.state.held == params.part:
-            return [Violation("not_released", f"{params.part!r} is still held")]
+            return [Violation(Reason.NOT_RELEASED, f"{params.part!r} is still held")]
         return []
 
 

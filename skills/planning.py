@@ -38,6 +38,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from ompl import base as ob
@@ -45,6 +46,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from arch_bt.errors import ArchError
+from arch_bt.reasons import Reason
 
 log = logging.getLogger(__name__)
 ou.setLogLevel(ou.LOG_ERROR)
@@ -88,7 +90,7 @@ class PlannerConfig:
 class PlanResult:
     status: PlanStatus
     path: np.ndarray | None  # (N, dof) densified joint waypoints, start first; None on failure
-    reason: str  # "" when solved; "no_plan" | "collision" (start or goal invalid)
+    reason: Reason | Literal[""]  # "" when solved; NO_PLAN | COLLISION (start or goal invalid)
     message: str
     algorithm: str
     planning_s: float  # wall time inside solve() (all slices): measured, never a budget
@@ -297,7 +299,8 @@ class PlanningJob:
     def status(self) -> PlanStatus:
         return PlanStatus.RUNNING if self.result is None else self.result.status
 
-    def _finish(self, status: PlanStatus, path, reason: str, message: str, simplify_s: float = 0.0,
+    def _finish(self, status: PlanStatus, path, reason: Reason | Literal[""], message: str,
+                simplify_s: float = 0.0,
                 waypoints: np.ndarray | None = None):
         if waypoints is None and path is not None:
             waypoints = np.array([path[0], path[-1]])
@@ -345,10 +348,10 @@ class PlanningJob:
         """Start and goal validity, then the straight joint-space line (often free)."""
         p = self._p
         if not p.is_valid(self.q_start):
-            return self._finish(PlanStatus.FAILED, None, "collision", "start configuration is in collision")
+            return self._finish(PlanStatus.FAILED, None, Reason.COLLISION, "start configuration is in collision")
         self.goals = [g for g in self.goals if p.is_valid(g)]
         if not self.goals:
-            return self._finish(PlanStatus.FAILED, None, "collision", "every goal configuration is in collision")
+            return self._finish(PlanStatus.FAILED, None, Reason.COLLISION, "every goal configuration is in collision")
         if p.path_is_valid(np.array([self.q_start, self.goals[0]])):  # straight line is free
             return self._finish(PlanStatus.SOLVED, densify(np.array([self.q_start, self.goals[0]]),
                                                            p.config.densify_step), "",
@@ -360,7 +363,7 @@ class PlanningJob:
         p = self._p
         remaining = self.budget_checks - self.checks
         if remaining <= 0:
-            return self._finish(PlanStatus.FAILED, None, "no_plan",
+            return self._finish(PlanStatus.FAILED, None, Reason.NO_PLAN,
                                 f"no path within {self.budget_checks} validity checks "
                                 f"({self.planning_s:.3f} s) of planning ({self.algorithm})")
         quota = min(p.config.slice_checks, remaining)
@@ -401,7 +404,7 @@ class PlanningJob:
             self.planning_s += simplify_s
             self._begin("rrtconnect")
             return PlanStatus.RUNNING
-        return self._finish(PlanStatus.FAILED, None, "no_plan",
+        return self._finish(PlanStatus.FAILED, None, Reason.NO_PLAN,
                             "the path failed the dense collision re-check", simplify_s)
 
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from arch_bt.cad.registry import build_part
 from arch_bt.geometry import Pose, matrix_to_quat
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from skills.grasp import Grasp
 from skills.motion import FIXTURE, missing_services, services_of
@@ -124,15 +125,15 @@ class Reorient:
         if spec.cad.kind != "fmb_peg" and "side" not in spec.orientations:
             # the fixture is sized for FMB-like pegs: the parametric ones, and parts a task lets
             # lie on their side (the task loader requires the fixture for those)
-            return [Violation("precondition", f"REORIENT is for FMB pegs and parts the task "
+            return [Violation(Reason.PRECONDITION, f"REORIENT is for FMB pegs and parts the task "
                                               f"spawns on their side, not {spec.cad.kind} "
                                               f"{params.part!r}")]
         held = ctx.world.state.held
         if held not in (None, params.part):
-            return [Violation("gripper_not_empty", f"the gripper holds {held!r}")]
+            return [Violation(Reason.GRIPPER_NOT_EMPTY, f"the gripper holds {held!r}")]
         if FIXTURE not in ctx.motion.collision.body_names() and not any(
                 ctx.task.part(n).pose_anchor == "fixture" for n in ctx.task.fixed_parts):
-            return [Violation("precondition", "no re-orientation fixture in the workcell")]
+            return [Violation(Reason.PRECONDITION, "no re-orientation fixture in the workcell")]
         return []
 
     def execute(self, ctx, params) -> SkillRun:
@@ -176,13 +177,14 @@ class Reorient:
 
     def postconditions(self, ctx, params) -> list[Violation]:
         if ctx.world.state.held != params.part:
-            return [Violation("grasp_missed", f"{params.part!r} is not held after REORIENT")]
+            return [Violation(Reason.GRASP_MISSED, f"{params.part!r} is not held after REORIENT")]
         z = ctx.world.part_pose(params.part).rotation[2, 2]
         if ctx.task.geometry(params.part).flip_symmetric:
             z = abs(z)  # the same object upside down
         tilt = math.degrees(math.acos(float(np.clip(z, -1, 1))))
         if tilt > params.upright_tol_deg:
-            return [Violation("not_upright", f"{params.part!r} is {tilt:.0f} deg from upright")]
+            return [Violation(Reason.NOT_UPRIGHT,
+                              f"{params.part!r} is {tilt:.0f} deg from upright")]
         return []
 
 

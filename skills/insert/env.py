@@ -28,6 +28,7 @@ import pybullet as p
 from arch_bt.backends.pybullet import PyBulletBackend
 from arch_bt.cad.registry import build_part
 from arch_bt.geometry import Pose, rpy_to_quat
+from arch_bt.reasons import Reason
 from arch_bt.tasks import TaskSpec, load_task
 from arch_bt.tasks.joints import cad_clearance_mm, joint_clearance
 from arch_bt.world import AssemblyState, GroundTruthWorld
@@ -248,20 +249,20 @@ class InsertEnv(gym.Env):
         for _ in range(cfg.action_repeat):
             wg = wrench_in_goal(self.frames, be.wrench())
             if not self.controller.apply(cmd, wg):
-                reason = "no_ik"
+                reason = Reason.NO_IK
                 break
             be.step()
             f = float(np.linalg.norm(be.wrench()[:3]))
             peak = max(peak, f)
             self._jam = self._jam + 1 if f > cfg.jam_force else 0
             if self._jam >= cfg.jam_steps:
-                reason = "jam"
+                reason = Reason.JAM
                 break
         self._steps += 1
         err = self._error()
         slipped = self._slipped()
         if slipped and not reason:
-            reason = "slip"
+            reason = Reason.SLIP
         success = err.within(self.tolerances) and not reason
         dist = float(np.linalg.norm((self.true_goal @ self.frames.tip).p -
                                     (be.body_pose(self.part) @ self.frames.tip).p))
@@ -282,7 +283,7 @@ class InsertEnv(gym.Env):
         truncated = not terminated and self._steps >= self.max_policy_steps
         self._prev_action = cmd
         obs = self._observe(self.np_random)
-        self.last_info = {"success": bool(success), "reason": reason or ("timeout" if truncated else ""),
+        self.last_info = {"success": bool(success), "reason": reason or (Reason.TIMEOUT if truncated else ""),
                           "remaining": err.remaining, "lateral": err.lateral, "angle": err.angle,
                           "clearance_mm": self.clearance_mm, "peak_force": peak,
                           "is_success": bool(success)}

@@ -35,6 +35,7 @@ import numpy as np
 
 from arch_bt.cad.registry import CAD_KINDS
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
 from arch_bt.tasks.joints import joint_axis_in_part, joint_clearance, joint_symmetry_order
 from arch_bt.tasks.spec import Tolerances
@@ -154,20 +155,20 @@ class InsertSkill:
         task, state = ctx.task, ctx.world.state
         out: list[Violation] = []
         if params.part not in task.parts or task.part(params.part).fixed:
-            return [Violation("unknown_part", f"{params.part!r} is not a movable part of {task.name!r}")]
+            return [Violation(Reason.UNKNOWN_PART, f"{params.part!r} is not a movable part of {task.name!r}")]
         if state.held != params.part:
-            out.append(Violation("not_holding", f"INSERT {params.part}: the gripper holds {state.held!r}"))
+            out.append(Violation(Reason.NOT_HOLDING, f"INSERT {params.part}: the gripper holds {state.held!r}"))
         missing = [p for p in task.prerequisites(params.part) if p not in state.done]
         if missing:
-            out.append(Violation("prerequisites", f"INSERT {params.part}: not yet assembled: {', '.join(missing)}"))
+            out.append(Violation(Reason.PREREQUISITES, f"INSERT {params.part}: not yet assembled: {', '.join(missing)}"))
         if params.part in state.done:
-            out.append(Violation("already_done", f"{params.part} is already inserted"))
+            out.append(Violation(Reason.ALREADY_DONE, f"{params.part} is already inserted"))
         if not out:
             frames = self._frames(ctx, params)
             rel = frames.goal_tip.inverse() @ frames.estimated_tip(ctx.backend.ee_pose())
             h = rel.p[2] - frames.depth
             if np.linalg.norm(rel.p[:2]) > params.start_lateral or not -0.002 < h < params.start_height:
-                out.append(Violation("not_at_pre_insert",
+                out.append(Violation(Reason.NOT_AT_PRE_INSERT,
                                      f"INSERT {params.part}: tip {np.linalg.norm(rel.p[:2]) * 1e3:.1f} mm off "
                                      f"g's axis and {h * 1e3:.1f} mm above the opening; expected within "
                                      f"{params.start_lateral * 1e3:.0f} mm and (-2, {params.start_height * 1e3:.0f}) mm"))
@@ -177,8 +178,9 @@ class InsertSkill:
         err = self._believed_error(ctx, params.part)
         tol = success_tolerances(ctx.task.part(params.part).tolerances, ctx.world)
         if params.part not in ctx.world.state.done or not err.within(tol):
-            return [Violation("not_inserted", f"{params.part}: {err.remaining * 1e3:.1f} mm short, "
-                                              f"{err.lateral * 1e3:.1f} mm off, {np.degrees(err.angle):.1f} deg")]
+            return [Violation(Reason.NOT_INSERTED,
+                              f"{params.part}: {err.remaining * 1e3:.1f} mm short, "
+                              f"{err.lateral * 1e3:.1f} mm off, {np.degrees(err.angle):.1f} deg")]
         return []
 
     # ------------------------------------------------------------------ execution
@@ -216,10 +218,10 @@ class InsertSkill:
                 peak = max(peak, f)
                 jam = jam + 1 if f > params.jam_force else 0
                 if jam >= params.jam_steps:
-                    return SkillResult.failure("jam", f"INSERT {params.part}: {f:.0f} N for {jam} steps "
+                    return SkillResult.failure(Reason.JAM, f"INSERT {params.part}: {f:.0f} N for {jam} steps "
                                                f"(limit {params.jam_force:.0f} N)", peak_force=peak, steps=k)
                 if be.gripper_width() < grasp_width - 0.004:
-                    return SkillResult.failure("slip", f"INSERT {params.part}: the fingers closed from "
+                    return SkillResult.failure(Reason.SLIP, f"INSERT {params.part}: the fingers closed from "
                                                f"{grasp_width * 1e3:.1f} to {be.gripper_width() * 1e3:.1f} mm",
                                                steps=k)
                 err = self._believed_error(ctx, params.part)
@@ -241,7 +243,7 @@ class InsertSkill:
                             ctx.world.state.mark_undone(params.part)
                             ctx.world.disassembled(params.part)
                             return SkillResult.failure(
-                                "not_released", f"INSERT {params.part}: home, but the fingers "
+                                Reason.NOT_RELEASED, f"INSERT {params.part}: home, but the fingers "
                                 f"stay at {be.gripper_width() * 1e3:.1f} mm when opened",
                                 **details)
                     if params.release and ctx.world.source == "ground_truth":
@@ -257,7 +259,8 @@ class InsertSkill:
                         if not after.within(tol):
                             ctx.world.state.mark_undone(params.part)
                             return SkillResult.failure(
-                                "pulled_out", f"INSERT {params.part}: home, but after the release "
+                                Reason.PULLED_OUT,
+                                f"INSERT {params.part}: home, but after the release "
                                 f"{after.remaining * 1e3:.1f} mm short, {after.lateral * 1e3:.1f} mm "
                                 "off", **details)
                     if params.release and ctx.world.source != "ground_truth":
@@ -268,7 +271,8 @@ class InsertSkill:
                         seen = ctx.world.contradicted(params.part)
                         if seen and params.part not in ctx.world.state.done:  # un-booked
                             return SkillResult.failure(
-                                "pulled_out", f"INSERT {params.part}: home by the arm, but seen "
+                                Reason.PULLED_OUT,
+                                f"INSERT {params.part}: home by the arm, but seen "
                                 f"{seen['lateral_m'] * 1e3:.1f} mm beside, "
                                 f"{seen['along_m'] * 1e3:.1f} mm along and "
                                 f"{math.degrees(seen['tilt_rad']):.1f} deg tilted from its goal "
@@ -281,10 +285,10 @@ class InsertSkill:
                     prev = cmd
                 if not ctl.apply(cmd, np.concatenate([frames.goal.rotation.T @ w[:3],
                                                       frames.goal.rotation.T @ w[3:]])):
-                    return SkillResult.failure("no_ik", f"INSERT {params.part}: no IK for the next step", steps=k)
+                    return SkillResult.failure(Reason.NO_IK, f"INSERT {params.part}: no IK for the next step", steps=k)
                 yield
             err = self._believed_error(ctx, params.part)
-            return SkillResult.failure("timeout", f"INSERT {params.part}: not home after {params.timeout_s:.1f} s "
+            return SkillResult.failure(Reason.TIMEOUT, f"INSERT {params.part}: not home after {params.timeout_s:.1f} s "
                                        f"({err.remaining * 1e3:.1f} mm short, {err.lateral * 1e3:.1f} mm off)",
                                        peak_force=peak, remaining=err.remaining, lateral=err.lateral)
         finally:
