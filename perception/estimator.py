@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from arch_bt.geometry import Pose
+from arch_bt.reasons import Reason
 from perception.cloud import part_cloud
 from perception.errors import PerceptionConfigError
 from perception.global_reg import GlobalConfig, Hypothesis, coarse_source, global_estimate, icp_polish
@@ -35,13 +36,13 @@ from perception.verify import Evidence, ModelIndex, ViewContext, evaluate
 
 log = logging.getLogger(__name__)
 
-# reason codes of a poor estimate
-NOT_VISIBLE = "not_visible"  # empty mask
-TOO_FEW_POINTS = "too_few_points"
-LOW_FITNESS = "low_fitness"
-HIGH_RESIDUAL = "high_residual"
-INCONSISTENT_VIEW = "inconsistent_view"  # the posed model contradicts the image
-AMBIGUOUS = "ambiguous"  # a clearly different pose explains the view about as well
+# reason codes of a poor estimate (documented in arch_bt.reasons)
+NOT_VISIBLE = Reason.NOT_VISIBLE  # empty mask
+TOO_FEW_POINTS = Reason.TOO_FEW_POINTS
+LOW_FITNESS = Reason.LOW_FITNESS
+HIGH_RESIDUAL = Reason.HIGH_RESIDUAL
+INCONSISTENT_VIEW = Reason.INCONSISTENT_VIEW  # the posed model contradicts the image
+AMBIGUOUS = Reason.AMBIGUOUS  # a clearly different pose explains the view about as well
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ class PoseEstimate:
     violation: float  # fraction of the posed model the image contradicts
     n_points: int  # observed points used
     poor: bool
-    reasons: tuple[str, ...]  # why poor (empty when good)
+    reasons: tuple[Reason, ...]  # why poor (empty when good)
     seconds: float
     # separation from the best distinct rival (not a symmetry-equivalent): view-score gap and
     # one-way Chamfer gap (m); inf when there was none
