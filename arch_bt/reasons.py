@@ -94,7 +94,7 @@ class Reason(enum.StrEnum):
     SLIP = "slip"
     #: INSERT: home, but the part came out after the release
     PULLED_OUT = "pulled_out"
-    #: the primitive ran out of time or control steps
+    #: the primitive (or a timeout node's child) ran out of time or control steps
     TIMEOUT = "timeout"
     #: the skill returned something other than a SkillResult
     BAD_SKILL_RESULT = "bad_skill_result"
@@ -120,6 +120,12 @@ class Reason(enum.StrEnum):
     INVALID_DECISION = "invalid_decision"
     #: the policy's continuous parameters do not fit the primitive's Params
     INVALID_PARAMS = "invalid_params"
+
+    # --- other nodes (their FAILURE feedback "<code>: <message>") ----------------------------
+    #: for_each: parts are left whose prerequisites were never assembled
+    BLOCKED = "blocked"
+    #: for_each: the children of these parts failed; arbiter: a child failed without a reason
+    FAILED = "failed"
 
     # --- the episode (EpisodeResult.reason, a trial's failure reasons) -----------------------
     #: the tree was still running after the horizon's ticks

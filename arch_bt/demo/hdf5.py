@@ -49,8 +49,17 @@ def _h5py():
 
 
 def _str_array(values: list[str]) -> np.ndarray:
-    """Variable-length UTF-8 strings (an empty list too: h5py cannot infer its type)."""
-    return np.array(list(values), dtype=_h5py().string_dtype("utf-8"))
+    """Variable-length UTF-8 strings (an empty list too: h5py cannot infer its type); a str
+    subclass (a Reason member) is stored as its plain string."""
+    return np.array([str(v) for v in values], dtype=_h5py().string_dtype("utf-8"))
+
+
+def _attr(v: Any, scalars: tuple[type, ...]) -> Any:
+    """An attribute value: a scalar as it is, anything else as JSON. A string is stored as the
+    plain string (h5py cannot store a str subclass such as a Reason member)."""
+    if isinstance(v, str):
+        return str(v)
+    return v if isinstance(v, scalars) else json.dumps(v)
 
 
 def write_demos(path: str | Path, episodes: list[EpisodeDemo], file_attrs: dict[str, Any],
@@ -84,7 +93,7 @@ def write_demos(path: str | Path, episodes: list[EpisodeDemo], file_attrs: dict[
             data.attrs["param_spaces"] = json.dumps({k: list(v.names)
                                                      for k, v in PARAM_SPACES.items()})
             for k, v in file_attrs.items():
-                data.attrs[k] = v if isinstance(v, (str, int, float)) else json.dumps(v)
+                data.attrs[k] = _attr(v, (str, int, float))
         k0 = len([k for k in data if k.startswith("demo_")])
         for j, ep in enumerate(episodes):
             g = data.create_group(f"demo_{k0 + j}")
@@ -179,8 +188,7 @@ def _write_episode(g: Any, ep: EpisodeDemo) -> None:
     recoveries = sum(1 for a, b in zip(steps, steps[1:]) if a.outcome == 0 and b.outcome == 1)
     attrs = {**ep.attrs, "num_samples": T, "failures": failures, "recoveries": recoveries}
     for k, v in attrs.items():
-        g.attrs[k] = v if isinstance(v, (str, int, float, bool, np.integer, np.floating)) \
-            else json.dumps(v)
+        g.attrs[k] = _attr(v, (str, int, float, bool, np.integer, np.floating))
 
 
 # --- reading ------------------------------------------------------------------------------------

@@ -415,7 +415,8 @@ class Arbiter(py_trees.composites.Composite):
                 self.feedback_message = f"running {self.history[-1].choice}"
                 yield self
                 return
-            reason = "" if child.status == Status.SUCCESS else (child.feedback_message or "failed")
+            reason = "" if child.status == Status.SUCCESS else (
+                child.feedback_message or Reason.FAILED)
             self._close_record("success" if child.status == Status.SUCCESS else "failure", reason)
             self.current_child = None
             if child.status == Status.SUCCESS:

@@ -212,7 +212,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
             self._run = None
             be = ctx.backend
             be.command_joint_positions(be.joint_positions())  # and hold the arm, always
-            self.feedback_message = "halted"
+            self.feedback_message = Reason.HALTED
             ctx.events.emit("primitive_end", self, skill=self.skill_name, outcome="halted",
                             reason=Reason.HALTED, message="halted by a parent", stage="execute",
                             steps=self.steps, details={})
@@ -234,7 +234,7 @@ class ConditionLeaf(py_trees.behaviour.Behaviour, _Resolving):
         try:
             args.update(self.resolved(overrides))
         except Exception as e:  # noqa: BLE001
-            return False, f"bad_params: {type(e).__name__}: {e}"
+            return False, f"{Reason.BAD_PARAMS}: {type(e).__name__}: {e}"
         return self.check.check(ctx, args)
 
     def update(self) -> Status:
@@ -261,7 +261,7 @@ class SimTimeout(py_trees.decorators.Decorator):
         clock = self.runtime.require().clock
         elapsed = (clock.tick - self._start + 1) * clock.dt
         if self.decorated.status == Status.RUNNING and elapsed >= self.seconds - 1e-9:
-            self.feedback_message = f"timeout: still running after {self.seconds:g} s"
+            self.feedback_message = f"{Reason.TIMEOUT}: still running after {self.seconds:g} s"
             self.decorated.stop(Status.INVALID)
             return Status.FAILURE
         return self.decorated.status
@@ -300,7 +300,7 @@ class ForEach(py_trees.composites.Composite):
                 return i, ""
             waiting.append(f"{part} (needs {', '.join(missing)})")
         if waiting:
-            return None, "blocked: " + "; ".join(waiting)
+            return None, f"{Reason.BLOCKED}: " + "; ".join(waiting)
         return None, ""
 
     def tick(self):  # type: ignore[override]
@@ -313,7 +313,7 @@ class ForEach(py_trees.composites.Composite):
                     if self._failed or why:
                         msg = why or ""
                         if self._failed:
-                            msg = f"failed: {', '.join(sorted(self._failed))}" + (
+                            msg = f"{Reason.FAILED}: {', '.join(sorted(self._failed))}" + (
                                 f"; {msg}" if msg else "")
                         self.feedback_message = msg
                         self.stop(Status.FAILURE)

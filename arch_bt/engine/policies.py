@@ -175,7 +175,7 @@ class OraclePolicy:
         if target is None:
             pending = [p for p in parts_here if p not in inserted]
             return Decision.give_up("nothing to do: " + (
-                f"blocked: {', '.join(pending)}" if pending else "all parts in place"),
+                f"{Reason.BLOCKED}: {', '.join(pending)}" if pending else "all parts in place"),
                 _scores(options, None))
         # 3. the next primitive for the target
         fails_in_row = 0
