@@ -5,7 +5,9 @@ A reason code says, for a machine, why something did not go as asked: a primitiv
 arbiter or an episode that ends in FAILURE, a poor pose estimate. Codes are the members of
 :class:`Reason`; a :class:`enum.StrEnum` member *is* its string (``Reason.JAM == "jam"``,
 ``f"{Reason.JAM}"`` and ``json.dumps(Reason.JAM)`` give ``jam``), so traces, results and
-demonstration files hold the plain code, and readers match on it by value.
+demonstration files hold the plain code, and readers match on it by value. Two writers refuse
+a str subclass: ``yaml.safe_dump`` and h5py attributes; give them ``str(member)`` (the
+demonstration writer, ``arch_bt/demo/hdf5.py``, does).
 
 Composite reasons (an arbiter's or an episode's) are written ``"<code>: <message>"``, the code
 first (``decision_budget: 20 decisions without success``); readers take the part before the
