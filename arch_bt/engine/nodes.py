@@ -25,6 +25,7 @@ from py_trees import common
 
 from arch_bt.engine.context import EngineContext, EngineError
 from arch_bt.engine.refs import Ref, resolve
+from arch_bt.reasons import Reason
 from arch_bt.skill import Skill, SkillResult, Violation
 
 log = logging.getLogger(__name__)
@@ -137,7 +138,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
         try:
             params = self.make_params(overrides)
         except Exception as e:  # noqa: BLE001 - a bad value is a reason, not a crash
-            return [Violation("bad_params", f"{type(e).__name__}: {e}")]
+            return [Violation(Reason.BAD_PARAMS, f"{type(e).__name__}: {e}")]
         return list(self.skill.preconditions(self.runtime.require(), params))
 
     # --- lifecycle -----------------------------------------------------------------------------
@@ -150,7 +151,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
         except Exception as e:  # noqa: BLE001
             self.last_params = {}
             self._emit_start(ctx)
-            self._result = SkillResult.failure("bad_params", f"{type(e).__name__}: {e}")
+            self._result = SkillResult.failure(Reason.BAD_PARAMS, f"{type(e).__name__}: {e}")
             self._stage = "params"
             return
         self.last_params = {k: getattr(params, k) for k in getattr(params, "__dataclass_fields__", {})}
@@ -179,7 +180,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
                 result = stop.value
                 if not isinstance(result, SkillResult):
                     result = SkillResult.failure(
-                        "bad_skill_result", f"{self.skill_name} returned {result!r}")
+                        Reason.BAD_SKILL_RESULT, f"{self.skill_name} returned {result!r}")
                 elif result.ok:
                     post = self.skill.postconditions(ctx, self._params)
                     if post:
@@ -189,7 +190,7 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
             except Exception as e:  # noqa: BLE001 - a skill bug must not kill the episode
                 log.exception("skill %s raised", self.skill_name)
                 self._run = None
-                self._result = SkillResult.failure("skill_error", f"{type(e).__name__}: {e}")
+                self._result = SkillResult.failure(Reason.SKILL_ERROR, f"{type(e).__name__}: {e}")
         return self._finish()
 
     def _finish(self) -> Status:
@@ -211,9 +212,9 @@ class PrimitiveLeaf(py_trees.behaviour.Behaviour, _Resolving):
             self._run = None
             be = ctx.backend
             be.command_joint_positions(be.joint_positions())  # and hold the arm, always
-            self.feedback_message = "halted"
+            self.feedback_message = Reason.HALTED
             ctx.events.emit("primitive_end", self, skill=self.skill_name, outcome="halted",
-                            reason="halted", message="halted by a parent", stage="execute",
+                            reason=Reason.HALTED, message="halted by a parent", stage="execute",
                             steps=self.steps, details={})
         self._run = None
 
@@ -233,7 +234,7 @@ class ConditionLeaf(py_trees.behaviour.Behaviour, _Resolving):
         try:
             args.update(self.resolved(overrides))
         except Exception as e:  # noqa: BLE001
-            return False, f"bad_params: {type(e).__name__}: {e}"
+            return False, f"{Reason.BAD_PARAMS}: {type(e).__name__}: {e}"
         return self.check.check(ctx, args)
 
     def update(self) -> Status:
@@ -260,7 +261,7 @@ class SimTimeout(py_trees.decorators.Decorator):
         clock = self.runtime.require().clock
         elapsed = (clock.tick - self._start + 1) * clock.dt
         if self.decorated.status == Status.RUNNING and elapsed >= self.seconds - 1e-9:
-            self.feedback_message = f"timeout: still running after {self.seconds:g} s"
+            self.feedback_message = f"{Reason.TIMEOUT}: still running after {self.seconds:g} s"
             self.decorated.stop(Status.INVALID)
             return Status.FAILURE
         return self.decorated.status
@@ -299,7 +300,7 @@ class ForEach(py_trees.composites.Composite):
                 return i, ""
             waiting.append(f"{part} (needs {', '.join(missing)})")
         if waiting:
-            return None, "blocked: " + "; ".join(waiting)
+            return None, f"{Reason.BLOCKED}: " + "; ".join(waiting)
         return None, ""
 
     def tick(self):  # type: ignore[override]
@@ -312,7 +313,7 @@ class ForEach(py_trees.composites.Composite):
                     if self._failed or why:
                         msg = why or ""
                         if self._failed:
-                            msg = f"failed: {', '.join(sorted(self._failed))}" + (
+                            msg = f"{Reason.FAILED}: {', '.join(sorted(self._failed))}" + (
                                 f"; {msg}" if msg else "")
                         self.feedback_message = msg
                         self.stop(Status.FAILURE)
