@@ -256,13 +256,15 @@ class InsertSkill:
                         # not spring off (below).
                         ctx.world.refresh([params.part])
                         after = self._believed_error(ctx, params.part)
-                        if not after.within(tol):
+                        # judged as the task scores an assembled part (depth, lateral, tilt):
+                        # seated, the part has the yaw its joint lets it take
+                        if not after.seated(tol):
                             ctx.world.state.mark_undone(params.part)
                             return SkillResult.failure(
                                 Reason.PULLED_OUT,
                                 f"INSERT {params.part}: home, but after the release "
                                 f"{after.remaining * 1e3:.1f} mm short, {after.lateral * 1e3:.1f} mm "
-                                "off", **details)
+                                f"off, tilted {math.degrees(after.tilt):.1f} deg", **details)
                     if params.release and ctx.world.source != "ground_truth":
                         # a perception check after the release: the camera cannot say how deep
                         # the part sits, but it can see one that sprang off its joint, beside
