@@ -66,6 +66,10 @@ class WorldModel(Protocol):
     def contradicted(self, name: str) -> dict | None:
         """The last check of an assembled part when it contradicted the booking, else None."""
 
+    def camera_checks(self) -> dict[str, dict]:
+        """The last camera check of each assembled part (for the trace), contradicting or not;
+        empty where nothing checks bookings."""
+
     def pose_source(self, name: str) -> str:
         """Where the pose of ``name`` comes from ("ground_truth", "camera", "hand", ...)."""
 
@@ -109,6 +113,9 @@ class GroundTruthWorld:
 
     def contradicted(self, name: str) -> dict | None:
         return None
+
+    def camera_checks(self) -> dict[str, dict]:
+        return {}
 
     def pose_source(self, name: str) -> str:
         return "ground_truth"

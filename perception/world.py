@@ -347,6 +347,13 @@ class PerceptionWorld:
         c = self._last_check.get(name)
         return c if c and c.get("contradicts") else None
 
+    def camera_checks(self) -> dict[str, dict]:
+        """The last camera check of each part booked home since its booking: seen well or not,
+        and if seen, how far from its goal (lateral, along the axis, tilt) and whether that
+        contradicts the booking. Goes into the trace's snapshots, so that the check's hits and
+        false alarms can be counted against the truth."""
+        return {n: dict(c) for n, c in self._last_check.items()}
+
     def assembled(self, name: str, pose: Pose) -> None:
         """Book ``name`` home at ``pose`` (its goal on the receptacle, as INSERT computed it)."""
         self._beliefs[name] = Belief(pose, PoseSource.ASSEMBLED, 1.0, self._now())

@@ -171,6 +171,11 @@ def test_an_assembled_part_is_where_its_goal_is_until_the_camera_contradicts_it(
                                          truth.orientation))
         world.refresh(["leg_1"])
         assert world.contradicted("leg_1")["lateral_m"] > 0.04 and "leg_1" in world.state.done
+        # every booked part's last check is there for the trace, contradicting or not
+        checks = world.camera_checks()
+        assert checks["leg_1"]["contradicts"] and checks["leg_1"]["seen"]
+        checks["leg_1"]["contradicts"] = False  # a copy: the trace cannot change the world
+        assert world.contradicted("leg_1") is not None
         world.unbook_on_contradiction = True
         world.refresh(["leg_1"])
         assert "leg_1" not in world.state.done

@@ -148,6 +148,9 @@ class Tracer:
             if getattr(ctx.world, "source", "ground_truth") != "ground_truth":
                 rec["estimated"] = {n: ctx.world.part_pose(n) for n in names}
                 rec["sources"] = {n: ctx.world.pose_source(n) for n in names}
+                checks = ctx.world.camera_checks()
+                if checks:
+                    rec["checks"] = checks
         except Exception as e:  # noqa: BLE001 - a snapshot must never end an episode
             rec["error"] = f"{type(e).__name__}: {e}"
         self.writer.write(rec)

@@ -251,6 +251,9 @@ class NoisyWorld:
     def contradicted(self, name: str) -> dict | None:
         return self._inner.contradicted(name)
 
+    def camera_checks(self) -> dict[str, dict]:
+        return self._inner.camera_checks()
+
     def pose_source(self, name: str) -> str:
         return self._inner.pose_source(name)
 
