@@ -122,6 +122,16 @@ class DiTPolicy:
                 best, best_p = opt, p
         if best is None or not np.isfinite(best_p) or best_p <= 0.0:
             return Decision.give_up("dit: no option it was trained on is offered", scores)
+        if self.mask and not any(o.feasible for o in options):
+            # every option the model knows is infeasible (its mask fell back to scoring them
+            # all); one it was never trained on is feasible (the FMB tree's PLACE, which the
+            # Hexagon demonstrations never used, left alone by a retry limit): take that rather
+            # than an option the tree refused. Said in the decision's info.
+            other = next((o for o in all_options if o.feasible and o not in options), None)
+            if other is not None:
+                return Decision(other.key, {}, scores, "dit: no option it knows is feasible; "
+                                f"the only feasible ones are new to it: {other.key}", {},
+                                {"fallback": "unknown_feasible", "model_choice": best.key})
         si, pi = self.vocab.skill_index(best.skill), self.vocab.part_index(best.part)
         skill_params: dict[str, Any] = {}
         info: dict[str, Any] = {"p": round(best_p, 4)}

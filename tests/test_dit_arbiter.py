@@ -4,6 +4,8 @@ refused checkpoints, demonstration files and configs."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 from types import MappingProxyType
 
@@ -191,6 +193,23 @@ def test_options_the_model_was_not_trained_on_are_refused_or_never_chosen(traine
     with pytest.raises(PolicyError, match="unknown_options must be"):
         DiTPolicy.from_options(PolicyInputs(task), checkpoint=str(trained[0]),
                                unknown_options="maybe")
+
+
+def test_when_only_an_option_new_to_the_model_is_feasible_the_policy_takes_it(trained):
+    """The FMB case: the checkpoint never saw PLACE; a retry limit (or the hand state) leaves
+    it the only feasible option: the policy does not fall back to one the tree refused."""
+    task = load_task(BEAM)
+    known = [dataclasses.replace(o, feasible=False) for o in _options(task)]
+    new = Option("REORIENT(leg_1)", "REORIENT", 3, "REORIENT", MappingProxyType({"part": "leg_1"}),
+                 MappingProxyType({}), True)
+    pol = DiTPolicy.from_options(PolicyInputs(task), checkpoint=str(trained[0]),
+                                 unknown_options="ignore")
+    d = pol.decide(_observation(task), known + [new], ())
+    assert d.choice == "REORIENT(leg_1)" and d.info["fallback"] == "unknown_feasible"
+    assert d.info["model_choice"] in {o.key for o in known}
+    # with a feasible option it knows, the model chooses, as before
+    d = pol.decide(_observation(task), _options(task) + [new], ())
+    assert d.choice in {o.key for o in _options(task) if o.feasible} and "fallback" not in d.info
 
 
 def test_a_checkpoint_of_another_task_is_refused_unless_allowed(trained):
