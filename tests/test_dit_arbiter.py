@@ -5,7 +5,6 @@ refused checkpoints, demonstration files and configs."""
 from __future__ import annotations
 
 import dataclasses
-
 from pathlib import Path
 from types import MappingProxyType
 
