@@ -14,11 +14,11 @@ decides again until the condition holds. When the child fails, the arbiter decid
 recovery is a visible decision in the trace), within ``max_failures`` failures and
 ``max_decisions`` decisions in one activation. With ``retry_limit: {SKILL: k}`` an option of
 that skill that has just failed k times in a row is offered as infeasible (violation
-``retry_limit``), so that the next
-decision must try something else (put the part down and grasp it anew, another part): the
-tree's explicit retry policy, the same for every policy. It never leaves no feasible option: when
-nothing else is feasible the option stays offered (retrying is then the only way on). Every decision goes to the event bus, hence the
-trace: the observation summary, every option with its feasibility, the scores, the choice.
+``retry_limit``), so that the next decision must try something else (put the part down and
+grasp it anew, another part): the tree's explicit retry policy, the same for every policy. It
+never leaves no feasible option: when nothing else is feasible the option stays offered
+(retrying is then the only way on). Every decision goes to the event bus, hence the trace: the
+observation summary, every option with its feasibility, the scores, the choice.
 
 The trained DiT plugs in as one more :class:`ArbiterPolicy`; nothing here changes.
 """
@@ -147,6 +147,21 @@ class ArbiterPolicy(Protocol):
 
     def decide(self, observation: Observation, options: Sequence[Option],
                history: Sequence[DecisionRecord]) -> Decision: ...
+
+
+def failures_in_a_row(history: Sequence[DecisionRecord], skill: str | None,
+                      part: str | None) -> int:
+    """How many of the latest decisions chose ``skill`` on ``part`` and failed, counted back
+    from the newest closed one to the first that did not (the arbiter's retry limit and the
+    oracle's put-down rule both count so)."""
+    n = 0
+    for rec in reversed(history):
+        if rec.outcome is None:  # still running
+            continue
+        if rec.skill != skill or rec.part != part or rec.outcome != "failure":
+            break
+        n += 1
+    return n
 
 
 #: violations that only restate the bookkeeping (the trace gives their reason, not the message)
@@ -278,23 +293,14 @@ class Arbiter(py_trees.composites.Composite):
                                   not violations, tuple(violations)))
         return self._limit_retries(out)
 
-    def failures_in_a_row(self, key: str) -> int:
-        """How many of the latest decisions chose ``key`` and failed, counted back from the
-        newest to the first that did not (this arbiter's whole episode)."""
-        n = 0
-        for rec in reversed(self.history):
-            if rec.choice != key or rec.outcome != "failure":
-                break
-            n += 1
-        return n
-
     def _limit_retries(self, options: list[Option]) -> list[Option]:
         """Options that failed ``retry_limit`` times in a row become infeasible, unless nothing
         else is feasible (see the module doc)."""
         if not self.retry_limit or not self.history:
             return options
         spent = {o.key: n for o in options if o.feasible and o.skill in self.retry_limit
-                 and (n := self.failures_in_a_row(o.key)) >= self.retry_limit[o.skill]}
+                 and (n := failures_in_a_row(self.history, o.skill, o.part))
+                 >= self.retry_limit[o.skill]}
         if not spent or not any(o.feasible and o.key not in spent for o in options):
             return options
         return [dataclasses.replace(o, feasible=False, violations=o.violations + (Violation(

@@ -28,7 +28,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from arch_bt.engine.arbiter import Decision, DecisionRecord, Observation, Option
+from arch_bt.engine.arbiter import (Decision, DecisionRecord, Observation, Option,
+                                    failures_in_a_row)
 from arch_bt.engine.conditions import insertion_error
 from arch_bt.errors import ArchError
 from arch_bt.reasons import Reason
@@ -178,12 +179,7 @@ class OraclePolicy:
                 f"{Reason.BLOCKED}: {', '.join(pending)}" if pending else "all parts in place"),
                 _scores(options, None))
         # 3. the next primitive for the target
-        fails_in_row = 0
-        for rec in reversed(history):
-            if rec.skill == "INSERT" and rec.part == target and rec.outcome == "failure":
-                fails_in_row += 1
-            elif rec.outcome is not None:
-                break
+        fails_in_row = failures_in_a_row(history, "INSERT", target)
         wants: list[tuple[str, str | None, str]] = []
         if held == target and booked != target:
             # The robot does not believe it holds the part (a grasp it judged slipped): the

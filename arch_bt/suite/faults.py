@@ -10,8 +10,8 @@ what the robot believes; nothing teleports a part.
 * ``insert_fail`` — each of the first N INSERT attempts on a part, with probability p, sees its
   receptacle's pose estimate shifted by ``shift_mm`` (default four times the clearance; a bad
   pose estimate): the attempt fails physically, the robot must recover. Measured on the Beam:
-  at the default 37 of 49 forced attempts went home anyway (the spiral search reaches 6 mm). Entries for the same part cover attempts
-  one after the other.
+  at the default 37 of 49 forced attempts went home anyway (the spiral search reaches 6 mm).
+  Entries for the same part cover attempts one after the other.
 
 :class:`FaultyBackend` wraps the real backend (by delegation) to schedule these each control step;
 :class:`NoisyWorld` adds seeded, per-part pose-estimation error to a world model and re-draws it
