@@ -30,6 +30,7 @@ import pybullet as p
 import pybullet_data
 
 from arch_bt.backend import CameraImage, Contact
+from arch_bt.backends.contacts import StaleContactGuard
 from arch_bt.backends.resting import RestingParts
 from arch_bt.backends.stepping import AdaptiveSubsteps
 from arch_bt.errors import BackendError
@@ -66,6 +67,9 @@ def _resolve_urdf(spec: str, base_dir: Path | None) -> str:
     return str(path)
 
 
+#: m: fingers commanded this much wider than they are count as opening (stale contacts checked)
+OPENING_SLACK = 0.001
+
 #: PyBullet's default motor position gain (POSITION_CONTROL), at the fine physics step
 POSITION_GAIN = 0.1
 
@@ -96,6 +100,7 @@ class PyBulletBackend:
                                            self._hand_links, ph.substeps, ph.free_substeps)
                           if 0 < ph.free_substeps < ph.substeps else None)
         self._substeps_now = ph.substeps
+        self._contacts = StaleContactGuard(self._cid, self.robot_uid, self._fingers)
         self._wrench_filtered = np.zeros(6)
         self._wrench_bias = np.zeros(6)
         self.reset_robot()
@@ -259,6 +264,8 @@ class PyBulletBackend:
             a = self.workcell.ft_sensor.filter_alpha
             self._wrench_filtered = (1 - a) * self._wrench_filtered + a * (acc / sub)
             self._steps += 1
+            if self._finger_cmd[0] * 2.0 > self.gripper_width() + OPENING_SLACK:
+                self._contacts.check()  # opening: no stale finger contact may hold them
             if rest is not None:
                 rest.after_step()
 
@@ -274,6 +281,11 @@ class PyBulletBackend:
                                         physicsClientId=self._cid)
             self._substeps_now = sub
         return sub
+
+    @property
+    def stale_contacts_dropped(self) -> int:
+        """Finger contact manifolds discarded as stale so far (arch_bt/backends/contacts.py)."""
+        return self._contacts.cleared
 
     @property
     def stepping_stats(self) -> dict[str, int]:

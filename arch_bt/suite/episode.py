@@ -199,6 +199,8 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
                    # control steps at the coarse (free motion) and the fine physics step,
                    # the scene's settling at set-up included
                    "physics_steps": dict(getattr(be, "stepping_stats", {})),
+                   # finger contacts Bullet held stale and the backend discarded
+                   "stale_contacts_dropped": int(getattr(be, "stale_contacts_dropped", 0)),
                    **extra_demo},
         )
     finally:

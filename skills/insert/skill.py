@@ -310,7 +310,9 @@ class InsertSkill:
             # side load, did not free them; they opened, and the arch dropped home, as the arm
             # rose): rise slowly, a few millimetres at most, with the hand open, and stop as
             # soon as the fingers are free (3 of those 4 trials then succeed). Fingers still
-            # closed after that hold the part: it is not released
+            # closed after that hold the part: it is not released. (On the real-mesh board the
+            # pinning was a stale contact in Bullet's manifold, which the PyBullet backend now
+            # discards: arch_bt/backends/contacts.py.)
             log.info("INSERT %s: the fingers stay at %.1f mm; rising to free them", params.part,
                      be.gripper_width() * 1e3)
             if not (yield from self._rise_until_open(be, target)):
