@@ -3,7 +3,12 @@ up, through the re-orientation fixture.
 
 Sequence (all by physics; the peg is only ever moved by the fingers and by gravity):
 
-1. GRASP the lying peg (side grasp, see :mod:`skills.grasp`), unless it is already held.
+1. GRASP the lying peg (side grasp, see :mod:`skills.grasp`) with a grasp from which the arm can
+   stand it in the fixture, unless it is already held. Held with a grasp that cannot (a plain
+   GRASP chose it for reach alone: measured, the learned FMB arbiter's GRASP-then-REORIENT on
+   lying pegs failed 11 of 180 trials at the fixture), it is first PLACEd down on a free spot
+   (:mod:`skills.put_down`, standing if the arm can) and grasped again: from above if it now
+   stands (done), else with such a grasp.
 2. PLACE it upright, tip down, at the fixture's ``slot`` site (``fixture`` body, site ``slot`` of
    :func:`arch_bt.cad.fmb.fmb_fixture`): the target part pose stands the peg on the base plate
    ``wall_gap`` in front of the back wall, so that the wall catches it if it tips. The TCP then
@@ -140,12 +145,20 @@ class Reorient:
         pre = self.preconditions(ctx, params)
         if pre:
             return SkillResult.from_violations(pre)
-        if ctx.world.state.held != params.part:
+        mo = ctx.motion
+        held = ctx.world.state.held == params.part
+        if held and self._reachable_stand(ctx, params, mo.tcp_from_held)[0] is None:
+            # held with a grasp that cannot stand it in the fixture (a plain GRASP of the lying
+            # part: its side grasp is chosen for reach, not for the fixture): put it down and
+            # pick it up again, with a grasp that can, or from above if it now stands
+            r = yield from self._put_down_and_regrasp(ctx, params)
+            if r is not None:
+                return r
+        elif not held:
             r = yield from Grasp().execute(ctx, Grasp.Params(params.part),
                                            accept=lambda tcp: self._stands_from(ctx, params, tcp))
             if not r.ok:
                 return r
-        mo = ctx.motion
         stand, _ = self._reachable_stand(ctx, params, mo.tcp_from_held)
         if stand is None:  # none reachable: the nominal one, whose PLACE says why
             stand = self.stand_pose(ctx, params, mo.tcp_from_held)
@@ -175,17 +188,45 @@ class Reorient:
         finally:
             mo.detach(part_pose)
 
-    def postconditions(self, ctx, params) -> list[Violation]:
-        if ctx.world.state.held != params.part:
-            return [Violation(Reason.GRASP_MISSED, f"{params.part!r} is not held after REORIENT")]
+    def _put_down_and_regrasp(self, ctx, params) -> SkillRun:
+        """PLACE the held part down (a free spot, standing if the arm can: skills.put_down) and
+        GRASP it again: from above if it stands (REORIENT is then done), else with a grasp
+        that can stand it in the fixture. Returns None to go on to the fixture, else the
+        result."""
+        r = yield from Place().execute(ctx, Place.Params(params.part))
+        if not r.ok:
+            return SkillResult.failure(r.reason, f"putting it down to regrasp: {r.message}",
+                                       **dict(r.details))
+        if self._tilt_violation(ctx, params) is None:  # it stands: take it from above
+            r = yield from Grasp().execute(ctx, Grasp.Params(params.part))
+            if not r.ok:
+                return SkillResult.failure(r.reason, f"regrasp from above: {r.message}",
+                                           **dict(r.details))
+            post = self.postconditions(ctx, params)
+            return SkillResult.from_violations(post) if post else SkillResult.success(
+                f"{params.part} stood up on the table and regrasped")
+        r = yield from Grasp().execute(ctx, Grasp.Params(params.part),
+                                       accept=lambda tcp: self._stands_from(ctx, params, tcp))
+        if not r.ok:
+            return SkillResult.failure(r.reason, f"regrasp for the fixture: {r.message}",
+                                       **dict(r.details))
+        return None
+
+    def _tilt_violation(self, ctx, params) -> Violation | None:
+        """Why the part (as the world model has it) is not upright, or None."""
         z = ctx.world.part_pose(params.part).rotation[2, 2]
         if ctx.task.geometry(params.part).flip_symmetric:
             z = abs(z)  # the same object upside down
         tilt = math.degrees(math.acos(float(np.clip(z, -1, 1))))
         if tilt > params.upright_tol_deg:
-            return [Violation(Reason.NOT_UPRIGHT,
-                              f"{params.part!r} is {tilt:.0f} deg from upright")]
-        return []
+            return Violation(Reason.NOT_UPRIGHT, f"{params.part!r} is {tilt:.0f} deg from upright")
+        return None
+
+    def postconditions(self, ctx, params) -> list[Violation]:
+        if ctx.world.state.held != params.part:
+            return [Violation(Reason.GRASP_MISSED, f"{params.part!r} is not held after REORIENT")]
+        tilt = self._tilt_violation(ctx, params)
+        return [tilt] if tilt else []
 
 
 __all__ = ["Reorient", "fixture_pose", "slot_site"]

@@ -220,3 +220,34 @@ def test_reorient_stands_a_lying_peg_up_in_the_fixture_and_regrasps_it(scene_ctx
     assert r.ok, r.message
     assert ctx.world.state.held == "circle"
     assert scene.backend.body_pose("circle").rotation[2, 2] > np.cos(np.radians(10))
+
+
+@pytest.mark.parametrize("scene_ctx", [("hexagon", "side", 0)], indirect=True)
+def test_reorient_of_a_part_held_by_a_grasp_that_cannot_stand_it_puts_it_down_and_regrasps(
+        scene_ctx, monkeypatch):
+    """A lying peg GRASPed first (a side grasp chosen for reach alone, as the learned FMB
+    arbiter did) and then handed to REORIENT: when that grasp cannot stand it in the fixture,
+    REORIENT puts it down and takes it again (here the first check is made to fail)."""
+    scene, ctx = scene_ctx
+    r = run_to_completion(Grasp().execute(ctx, Grasp.Params("hexagon")), scene.backend, 3000)
+    assert r.ok and ctx.world.state.held == "hexagon", r.message
+    reo, calls = Reorient(), []
+    real = reo._reachable_stand
+
+    def first_refused(*args):
+        calls.append(1)
+        return (None, "refused for the test") if len(calls) == 1 else real(*args)
+
+    reo._reachable_stand = first_refused
+    placed, real_place = [], Place.execute
+
+    def spy(self, ctx_, params):
+        placed.append(params.pose)
+        return (yield from real_place(self, ctx_, params))
+
+    monkeypatch.setattr(Place, "execute", spy)
+    r = run_to_completion(reo.execute(ctx, Reorient.Params("hexagon")), scene.backend, 12000)
+    assert r.ok, r.message
+    assert placed[0] is None  # first a put-down (PLACE with no pose), then on as usual
+    assert ctx.world.state.held == "hexagon"
+    assert scene.backend.body_pose("hexagon").rotation[2, 2] > np.cos(np.radians(10))
