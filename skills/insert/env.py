@@ -34,7 +34,7 @@ from arch_bt.tasks.joints import cad_clearance_mm, joint_clearance
 from arch_bt.world import AssemblyState, GroundTruthWorld
 from skills.insert.controller import (ACTION_DIM, ControllerConfig, TwistController, compose_action,
                                      make_base, rotvec_to_matrix)
-from skills.insert.observation import (OBS_DIM, InsertFrames, build_observation, insertion_error,
+from skills.insert.observation import (OBS_DIM, InsertFrames, build_observation, tip_error,
                                        wrench_in_goal)
 
 log = logging.getLogger(__name__)
@@ -303,7 +303,7 @@ class InsertEnv(gym.Env):
         return self._last_obs
 
     def _error(self):
-        return insertion_error(self.backend.body_pose(self.part), self.true_goal, self.frames.tip,
+        return tip_error(self.backend.body_pose(self.part), self.true_goal, self.frames.tip,
                                self.geometry.z_symmetry_order)
 
     def _slipped(self) -> bool:

@@ -105,7 +105,11 @@ def build_observation(backend: Backend, frames: InsertFrames, wrench_world: np.n
 
 
 @dataclass(frozen=True)
-class InsertionError:
+class TipError:
+    """How far INSERT's part is from its goal, measured at its tip and with the yaw (INSERT's
+    own stopping test); the task's scoring of an assembled part is
+    :func:`arch_bt.engine.conditions.insertion_error`, on the joint's axis, without the yaw."""
+
     remaining: float  # m, tip height above its goal along the goal z (>0: not deep enough)
     lateral: float  # m, in the goal's xy plane
     angle: float  # rad, the larger of the z-axis tilt and the yaw error (modulo symmetry)
@@ -121,7 +125,7 @@ class InsertionError:
         return self.remaining < tol.depth and self.lateral < tol.lateral and self.tilt < tol.angle
 
 
-def insertion_error(part_pose: Pose, goal: Pose, tip: Pose, z_symmetry_order: int) -> InsertionError:
+def tip_error(part_pose: Pose, goal: Pose, tip: Pose, z_symmetry_order: int) -> TipError:
     """How far ``part_pose`` is from the (true) ``goal``, measured at the tip."""
     rel = (goal @ tip).inverse() @ (part_pose @ tip)
     R = rel.rotation
@@ -132,5 +136,5 @@ def insertion_error(part_pose: Pose, goal: Pose, tip: Pose, z_symmetry_order: in
     else:
         period = 2 * np.pi / z_symmetry_order
         yaw = (yaw + period / 2) % period - period / 2
-    return InsertionError(float(rel.p[2]), float(np.linalg.norm(rel.p[:2])), max(tilt, abs(yaw)),
+    return TipError(float(rel.p[2]), float(np.linalg.norm(rel.p[:2])), max(tilt, abs(yaw)),
                           tilt)

@@ -40,7 +40,7 @@ from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
 from arch_bt.tasks.joints import joint_axis_in_part, joint_clearance, joint_symmetry_order
 from arch_bt.tasks.spec import Tolerances
 from skills.insert.controller import ControllerConfig, TwistController, compose_action, make_base
-from skills.insert.observation import InsertFrames, build_observation, insertion_error
+from skills.insert.observation import InsertFrames, build_observation, tip_error
 
 log = logging.getLogger(__name__)
 
@@ -412,7 +412,7 @@ class InsertSkill:
         pose in the world model (ground truth with GroundTruthWorld)."""
         goal = estimated_goal(ctx, part)
         # Yaw counts modulo the joint's symmetry (a square foot on a round leg: any yaw).
-        return insertion_error(ctx.world.part_pose(part), goal, joint_axis_in_part(ctx.task, part),
+        return tip_error(ctx.world.part_pose(part), goal, joint_axis_in_part(ctx.task, part),
                                joint_symmetry_order(ctx.task, part))
 
 
