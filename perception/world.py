@@ -124,18 +124,22 @@ class PerceptionWorld:
 
     def __init__(self, backend, task, sensor: Sensor | None = None,
                  estimator: PoseEstimator | None = None, state: AssemblyState | None = None,
-                 max_occlusion: float = MAX_OCCLUSION):
+                 max_occlusion: float = MAX_OCCLUSION, unbook_after: int | None = None):
         self._backend = backend
         self._task = task
         self.sensor = sensor if sensor is not None else Sensor()
         self.estimator = estimator if estimator is not None else PoseEstimator(
             {n: model_from_geometry(task.geometry(n)) for n in task.movable_parts})
         self.max_occlusion = float(max_occlusion)
-        #: whether a camera check that contradicts an assembled part withdraws its booking.
-        #: Off: measured on the Stool, 2 of 10 trials had a seated foot "seen" 88.7 deg tilted
-        #: or 64.8 mm along its leg by estimates not flagged poor (both truly home), and the
-        #: withdrawn bookings failed the trials; the checks are still recorded
-        self.unbook_on_contradiction = False
+        #: how many good camera checks in a row must contradict an assembled part before its
+        #: booking is withdrawn (None: never). Off by default: measured on the Stool with a
+        #: single check, 2 of 10 trials had a seated foot "seen" 88.7 deg tilted or 64.8 mm along
+        #: its leg by estimates not flagged poor (both truly home), and the withdrawn bookings
+        #: failed the trials; the checks are recorded either way (``camera_checks``)
+        if unbook_after is not None and unbook_after < 1:
+            raise ValueError(f"unbook_after must be at least 1 or None, got {unbook_after}")
+        self.unbook_after = unbook_after
+        self._contradicting: dict[str, int] = {}  # assembled part -> contradicting checks in a row
         self.state = _TrackingState(self._held_changed, state)
         self._estimates: dict[str, PoseEstimate] = {}
         self._beliefs: dict[str, Belief] = {}
@@ -323,20 +327,24 @@ class PerceptionWorld:
                 or tilt > CONTRADICTION[2]
             check.update(lateral_m=round(lateral, 4), along_m=round(along, 4),
                          tilt_rad=round(tilt, 4), contradicts=bool(bad))
-            if bad and self.unbook_on_contradiction:
+            in_a_row = self._contradicting.get(name, 0) + 1 if bad else 0
+            self._contradicting[name] = in_a_row
+            check["in_a_row"] = in_a_row
+            if bad and self.unbook_after is not None and in_a_row >= self.unbook_after:
                 # the part is not where INSERT left it: the booking is withdrawn, and the
                 # camera's pose is the belief from now on
                 log.warning("perception: %s booked home but seen %.1f mm beside, %.1f mm along "
-                            "and %.1f deg tilted from its goal: not assembled", name,
-                            lateral * 1e3, along * 1e3, math.degrees(tilt))
+                            "and %.1f deg tilted from its goal (%d checks in a row): not "
+                            "assembled", name, lateral * 1e3, along * 1e3, math.degrees(tilt),
+                            in_a_row)
                 self.state.mark_undone(name)
                 self._estimates[name] = e
                 self._beliefs[name] = Belief(e.pose, PoseSource.CAMERA, e.confidence,
                                              self._now(), hidden)
             elif bad:
                 log.info("perception: %s booked home, seen %.1f mm beside, %.1f mm along, "
-                         "%.1f deg tilted (recorded; the booking stands)", name, lateral * 1e3,
-                         along * 1e3, math.degrees(tilt))
+                         "%.1f deg tilted (%d in a row; the booking stands)", name,
+                         lateral * 1e3, along * 1e3, math.degrees(tilt), in_a_row)
             else:
                 self._beliefs[name] = replace(b, stamp=self._now(), occlusion=hidden)
         self._last_check[name] = check
@@ -358,6 +366,7 @@ class PerceptionWorld:
         """Book ``name`` home at ``pose`` (its goal on the receptacle, as INSERT computed it)."""
         self._beliefs[name] = Belief(pose, PoseSource.ASSEMBLED, 1.0, self._now())
         self._last_check.pop(name, None)
+        self._contradicting.pop(name, None)
 
     def disassembled(self, name: str) -> None:
         """Withdraw an assembly booking: the part must be found again."""

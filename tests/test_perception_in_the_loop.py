@@ -150,6 +150,8 @@ def test_an_estimate_of_a_part_the_arm_hides_does_not_replace_the_belief():
 
 @pytest.mark.sim
 def test_an_assembled_part_is_where_its_goal_is_until_the_camera_contradicts_it():
+    """Booked home, a part's belief is its goal; each camera check records whether the view
+    contradicts that, and only ``unbook_after`` contradicting checks in a row withdraw it."""
     from perception.world import PerceptionWorld, PoseSource
 
     task, scene = _beam()
@@ -166,7 +168,7 @@ def test_an_assembled_part_is_where_its_goal_is_until_the_camera_contradicts_it(
         assert world.contradicted("leg_1") is None and "leg_1" in world.state.done
         # the part is elsewhere (moved here as test set-up): the check records it; by default
         # the booking stands (false contradictions measured on the Stool), and with
-        # unbook_on_contradiction the camera withdraws it
+        # unbook_after = N the camera withdraws it after N contradicting checks in a row
         be.reset_body_pose("leg_1", Pose(tuple((truth.p + [0.05, 0.0, 0.0]).tolist()),
                                          truth.orientation))
         world.refresh(["leg_1"])
@@ -174,10 +176,20 @@ def test_an_assembled_part_is_where_its_goal_is_until_the_camera_contradicts_it(
         # every booked part's last check is there for the trace, contradicting or not
         checks = world.camera_checks()
         assert checks["leg_1"]["contradicts"] and checks["leg_1"]["seen"]
+        assert checks["leg_1"]["in_a_row"] == 1
         checks["leg_1"]["contradicts"] = False  # a copy: the trace cannot change the world
         assert world.contradicted("leg_1") is not None
-        world.unbook_on_contradiction = True
+        be.reset_body_pose("leg_1", truth)  # back home: a check that agrees ends the run
         world.refresh(["leg_1"])
+        assert world.camera_checks()["leg_1"]["in_a_row"] == 0
+        be.reset_body_pose("leg_1", Pose(tuple((truth.p + [0.05, 0.0, 0.0]).tolist()),
+                                         truth.orientation))
+        world.refresh(["leg_1"])
+        assert world.camera_checks()["leg_1"]["in_a_row"] == 1
+        world.unbook_after = 3
+        world.refresh(["leg_1"])  # the second in a row: not yet
+        assert world.camera_checks()["leg_1"]["in_a_row"] == 2 and "leg_1" in world.state.done
+        world.refresh(["leg_1"])  # the third: withdrawn
         assert "leg_1" not in world.state.done
         assert world.belief("leg_1").source is PoseSource.CAMERA
     finally:

@@ -51,6 +51,12 @@ def test_defaults_are_twenty_trials_and_no_faults(tmp_path):
     s = load_suite(write(tmp_path, "schema: arch-bt/suite/1\nname: a\ntask: task.yaml\n"
                                    "tree: tree.yaml\npolicy: oracle\n"))
     assert s.trials == 20 and s.faults == () and not s.perception and s.parts is None
+    assert s.unbook_after is None  # a booked part is never withdrawn by the camera
+
+
+def test_perception_may_withdraw_a_booking_after_n_contradicting_checks(tmp_path):
+    s = load_suite(write(tmp_path, GOOD + "perception: {enabled: true, unbook_after: 2}\n"), PARTS)
+    assert s.perception and s.unbook_after == 2
 
 
 @pytest.mark.parametrize("old,new,path,fragment", [
@@ -65,6 +71,10 @@ def test_defaults_are_twenty_trials_and_no_faults(tmp_path):
     ("attempts: 2", "attempts: 2, force_n: 3", "faults[2].force_n", "unknown key 'force_n'"),
     ("attempts: 2", "attempts: 2, shift_mm: 0", "faults[2].shift_mm", "out of range"),
     ("task: task.yaml", "task: nope.yaml", "task", "file not found: 'nope.yaml'"),
+    ("trials: 5", "trials: 5\nperception: {enabled: true, unbook_after: 0}",
+     "perception.unbook_after", "out of range"),
+    ("trials: 5", "trials: 5\nperception: {enabled: false, unbook_after: 2}",
+     "perception.unbook_after", "needs perception enabled"),
 ])
 def test_each_problem_names_its_yaml_path(tmp_path, old, new, path, fragment):
     assert old in GOOD

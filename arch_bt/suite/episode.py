@@ -121,7 +121,7 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
         if suite.perception:
             from perception.world import PerceptionWorld
 
-            base_world: Any = PerceptionWorld(be, task)
+            base_world: Any = PerceptionWorld(be, task, unbook_after=suite.unbook_after)
             write_start_image(base_world, trace_path.with_suffix(".png"))
         else:
             base_world = GroundTruthWorld(be)

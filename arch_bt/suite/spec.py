@@ -13,7 +13,9 @@ seed: 0                              # trial i runs with seed + i
 horizon: 25000                       # control steps (200 s at 125 Hz)
 parts: [hexagon]                     # optional: only these movable parts are spawned
 per_part: false                      # true: `trials` trials for each part of `parts`, alone
-perception: {enabled: false}         # poses from the perception module when enabled
+perception: {enabled: false}         # poses from the perception module when enabled;
+                                     # optional unbook_after: N (a booked part the camera sees
+                                     # off its joint in N checks in a row is withdrawn)
 record: false                        # true: each trial also writes its demonstration (HDF5)
 randomization:
   orientations: [upright]            # optional subset of each part's spawn orientations
@@ -99,6 +101,9 @@ class SuiteSpec:
     per_part: bool = False
     insert: str = "learned"
     record: bool = False  # write each trial's demonstration (arch_bt.demo) beside its trace
+    #: with perception: withdraw a booked part after this many camera checks in a row contradict
+    #: it (None: never; the checks are recorded either way: perception.world)
+    unbook_after: int | None = None
 
     @property
     def total_trials(self) -> int:
@@ -252,10 +257,15 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
     if per_part and not parts:
         root.error("per_part", "per_part needs a list of `parts`")
     perception = False
+    unbook_after = None
     per = root.section("perception", required=False)
     if per is not None:
-        per.check_keys(required=["enabled"])
+        per.check_keys(required=["enabled"], optional=["unbook_after"])
         perception = bool(per.boolean("enabled", default=False))
+        unbook_after = per.number("unbook_after", default=None, lo=1, hi=100, integer=True)
+        if unbook_after is not None and not perception:
+            per.error("unbook_after", "unbook_after needs perception enabled (true poses never "
+                                      "contradict a booking)")
 
     rnd = Randomization()
     rs = root.section("randomization", required=False)
@@ -295,4 +305,5 @@ def load_suite(path: str | Path, task_parts: set[str] | None = None) -> SuiteSpe
                      perception=perception, randomization=rnd, faults=tuple(faults),
                      description=description or "", per_part=per_part,
                      insert=insert or "learned",
-                     record=bool(root.boolean("record", default=False)))
+                     record=bool(root.boolean("record", default=False)),
+                     unbook_after=unbook_after)
