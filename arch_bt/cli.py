@@ -358,9 +358,30 @@ def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trials", type=int, default=None, help="override the suite's trial count")
     p.add_argument("--seed", type=int, default=None,
                    help="override the suite's first seed (e.g. to extend a run on new seeds)")
+    p.add_argument("--only", default=None, metavar="I,J,...",
+                   help="run only these trial indices (0-based, as in trials/trial_NNNN.json), "
+                        "e.g. to replay a failed trial")
+    p.add_argument("--isolate", action="store_true",
+                   help="run every trial in a fresh process, so that each record is independent "
+                        "of the trials run before it and a later --only replay reproduces it "
+                        "(costs the imports, a few seconds a trial)")
     p.add_argument("--check", action="store_true",
                    help="only load and validate the suite, its task, tree, policy options and "
                         "checkpoints (exit 0, or 2 with every problem); run nothing")
+
+
+def _parse_only(text: str | None, total: int) -> list[int] | str | None:
+    """The --only trial indices, or an error message."""
+    if text is None:
+        return None
+    try:
+        idx = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        return f"--only: expected comma-separated trial indices, got {text!r}"
+    bad = [i for i in idx if not 0 <= i < total]
+    if not idx or bad:
+        return f"--only: trial indices must be in 0..{total - 1}, got {text!r}"
+    return idx
 
 
 def _run_suite(args: argparse.Namespace) -> int:
@@ -390,13 +411,22 @@ def _run_suite(args: argparse.Namespace) -> int:
     if args.workers < 1:
         print("--workers must be at least 1", file=sys.stderr)
         return EXIT_CONFIG
+    only = _parse_only(args.only, suite.total_trials)
+    if isinstance(only, str):
+        print(only, file=sys.stderr)
+        return EXIT_CONFIG
+    if args.isolate and args.ray is not None:
+        print("--isolate runs trials in fresh local processes; it cannot be used with --ray",
+              file=sys.stderr)
+        return EXIT_CONFIG
     out = args.out or Path("runs") / suite.name
     import signal
 
     # a terminated run stops its worker processes too (finished trials stay: --resume)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     records = run_suite(suite, out, run_trial, workers=args.workers, resume=args.resume,
-                        ray_address=args.ray, ray_temp_dir=args.ray_tmp)
+                        ray_address=args.ray, ray_temp_dir=args.ray_tmp, isolate=args.isolate,
+                        only=only)
     report = build_report(suite, records, suite_parts(suite), machine_info(), out=out)
     paths = write_report(out, report)
     s = report["summary"]

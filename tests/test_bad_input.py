@@ -495,3 +495,11 @@ def test_a_training_config_names_its_task_from_the_repository_root(tmp_path, mon
     monkeypatch.chdir(tmp_path)  # arch train run from elsewhere
     assert task_path("tasks/beam.yaml") == BEAM_TASK
     assert task_path(str(BEAM_TASK)) == BEAM_TASK
+
+
+@pytest.mark.parametrize("only, why", [("x", "comma-separated trial indices"),
+                                       ("0,99", "must be in 0..")])
+def test_run_only_with_bad_trial_indices_is_refused(tmp_path, capsys, only, why):
+    err = _refusal(tmp_path, capsys, "run", REPO / "scenarios" / "smoke.yaml", "--out",
+                   tmp_path / "out", "--only", only)
+    assert why in err and not (tmp_path / "out").exists()

@@ -34,6 +34,14 @@ def fake_trial(s: SuiteSpec, i: int, out: Path) -> TrialRecord:
                        shortest_path=2, attempts=tuple(attempts), sim_s=1.0, wall_s=0.01)
 
 
+def pid_trial(s: SuiteSpec, i: int, out: Path) -> TrialRecord:
+    """Says which process ran it."""
+    import os
+
+    return TrialRecord(trial=i, seed=s.trial_seed(i), success=True, shortest_path=2,
+                       attempts=(), sim_s=1.0, wall_s=0.01, extra={"pid": os.getpid()})
+
+
 def strip(records):
     # wall time and the run's fingerprint (it follows the working tree's git state, which an
     # edit during the test changes) are not the episode's result
@@ -130,3 +138,24 @@ def test_real_trials_are_reproducible_whatever_the_number_of_workers(tmp_path):
         assert a.trace == b.trace == f"traces/trial_{a.trial:04d}.jsonl"
         assert _trace_events(resolve_trace(a, tmp_path / "one")) == \
             _trace_events(resolve_trace(b, tmp_path / "two"))
+
+
+def test_only_runs_the_named_trials_and_returns_their_records_in_that_order(tmp_path):
+    recs = run_suite(suite(), tmp_path, fake_trial, only=[5, 1], progress=False)
+    assert [r.trial for r in recs] == [5, 1]
+    assert strip(recs) == strip([fake_trial(suite(), 5, tmp_path), fake_trial(suite(), 1, tmp_path)])
+    assert sorted(p.name for p in (tmp_path / "trials").iterdir()) == ["trial_0001.json",
+                                                                        "trial_0005.json"]
+    with pytest.raises(ValueError, match="out of range 0..5"):
+        run_suite(suite(), tmp_path, fake_trial, only=[6], progress=False)
+
+
+def test_isolate_runs_every_trial_in_a_fresh_process_even_with_one_worker(tmp_path):
+    """(A trial's record otherwise depends, in the last digits, on what its worker ran before.)"""
+    import os
+
+    recs = run_suite(suite(4), tmp_path, pid_trial, workers=1, isolate=True, progress=False)
+    pids = [r.extra["pid"] for r in recs]
+    assert len(set(pids)) == 4 and os.getpid() not in pids
+    shared = run_suite(suite(4), tmp_path / "shared", pid_trial, workers=1, progress=False)
+    assert {r.extra["pid"] for r in shared} == {os.getpid()}

@@ -18,7 +18,7 @@ import multiprocessing as mp
 import sys
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -129,19 +129,35 @@ def _progress(total: int, initial: int):
 
 def run_suite(suite: SuiteSpec, out: str | Path, trial_fn: TrialFn, workers: int = 1,
               resume: bool = False, ray_address: str | None = None,
-              progress: bool = True, ray_temp_dir: str | Path | None = None
+              progress: bool = True, ray_temp_dir: str | Path | None = None,
+              isolate: bool = False, only: Sequence[int] | None = None
               ) -> list[TrialRecord]:
     """Run every trial of ``suite`` (skipping finished ones with ``resume``); records in order.
     A Ray cluster started here (``ray_address='local'``) keeps its session files in
-    ``ray_temp_dir`` (default: ``OUT/ray``)."""
+    ``ray_temp_dir`` (default: ``OUT/ray``).
+
+    ``only``: just these trial indices (their records are returned, in that order).
+    ``isolate``: every trial in a fresh process. A trial's record is otherwise not independent
+    of the trials its worker ran before (measured: FMB with perception, trial 42 run after trial
+    41 in one process first differs in the wrist wrench's fifth digit at t = 2 s and ends
+    otherwise than in a fresh process, where it is the same to the last digit run after run), so
+    replaying one trial of a suite reproduces its record only if the suite ran isolated; the
+    cost is the imports, a few seconds a trial."""
     out = Path(out)
+    if only is not None:
+        bad = [i for i in only if not 0 <= i < suite.total_trials]
+        if bad:
+            raise ValueError(f"trial indices {bad} out of range 0..{suite.total_trials - 1}")
+    if isolate and ray_address is not None:
+        raise ValueError("isolate runs trials in fresh local processes; not with Ray")
     (out / "trials").mkdir(parents=True, exist_ok=True)
     fp = suite_fingerprint(suite)
     done: dict[int, TrialRecord] = {}
     if resume:
         done = _resumable(suite, out, fp["fingerprint"])
     (out / "suite.json").write_text(json.dumps(fp, indent=1, default=str))
-    todo = [i for i in range(suite.total_trials) if i not in done]
+    wanted = list(dict.fromkeys(only)) if only is not None else list(range(suite.total_trials))
+    todo = [i for i in wanted if i not in done]
     log.info("suite %s: %d trials, %d to run (%d resumed), workers=%s", suite.name, suite.total_trials,
              len(todo), len(done), "ray" if ray_address else workers)
     bar = _progress(suite.total_trials, len(done)) if progress else None
@@ -161,12 +177,13 @@ def run_suite(suite: SuiteSpec, out: str | Path, trial_fn: TrialFn, workers: int
         elif ray_address is not None:
             _run_ray(suite, out, trial_fn, todo, ray_address, finished, fp["fingerprint"],
                      Path(ray_temp_dir) if ray_temp_dir is not None else out / "ray")
-        elif workers <= 1:
+        elif workers <= 1 and not isolate:
             for i in todo:
                 finished(_guarded(trial_fn, suite, i, out, fp["fingerprint"]))
         else:
             ctx = mp.get_context("spawn")  # no simulator state is ever inherited by a worker
-            with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                        max_tasks_per_child=1 if isolate else None) as pool:
                 try:
                     futs = {pool.submit(_guarded, trial_fn, suite, i, out, fp["fingerprint"]): i
                             for i in todo}
@@ -182,7 +199,7 @@ def run_suite(suite: SuiteSpec, out: str | Path, trial_fn: TrialFn, workers: int
     finally:
         if bar is not None:
             bar.close()
-    return [done[i] for i in range(suite.total_trials)]
+    return [done[i] for i in wanted]
 
 
 def _resumable(suite: SuiteSpec, out: Path, fingerprint: str) -> dict[int, TrialRecord]:
