@@ -96,6 +96,9 @@ class Reason(enum.StrEnum):
     SLIP = "slip"
     #: INSERT: home, but the part came out after the release
     PULLED_OUT = "pulled_out"
+    #: INSPECT: from a clear view the camera saw a part booked home off its joint, look after
+    #: look; its booking is withdrawn
+    CONTRADICTED = "contradicted"
     #: the primitive (or a timeout node's child) ran out of time or control steps
     TIMEOUT = "timeout"
     #: the skill returned something other than a SkillResult

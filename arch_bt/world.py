@@ -70,6 +70,9 @@ class WorldModel(Protocol):
         """The last camera check of each assembled part (for the trace), contradicting or not;
         empty where nothing checks bookings."""
 
+    def withdraw(self, name: str) -> None:
+        """Withdraw the booking of an assembled part its last camera check contradicts."""
+
     def pose_source(self, name: str) -> str:
         """Where the pose of ``name`` comes from ("ground_truth", "camera", "hand", ...)."""
 
@@ -116,6 +119,9 @@ class GroundTruthWorld:
 
     def camera_checks(self) -> dict[str, dict]:
         return {}
+
+    def withdraw(self, name: str) -> None:
+        raise ValueError(f"{name!r}: true poses never contradict a booking")
 
     def pose_source(self, name: str) -> str:
         return "ground_truth"

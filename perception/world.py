@@ -140,6 +140,7 @@ class PerceptionWorld:
             raise ValueError(f"unbook_after must be at least 1 or None, got {unbook_after}")
         self.unbook_after = unbook_after
         self._contradicting: dict[str, int] = {}  # assembled part -> contradicting checks in a row
+        self._checked: dict[str, tuple[PoseEstimate, float]] = {}  # its last seen check's estimate
         self.state = _TrackingState(self._held_changed, state)
         self._estimates: dict[str, PoseEstimate] = {}
         self._beliefs: dict[str, Belief] = {}
@@ -327,6 +328,7 @@ class PerceptionWorld:
                 or tilt > CONTRADICTION[2]
             check.update(lateral_m=round(lateral, 4), along_m=round(along, 4),
                          tilt_rad=round(tilt, 4), contradicts=bool(bad))
+            self._checked[name] = (e, hidden)
             in_a_row = self._contradicting.get(name, 0) + 1 if bad else 0
             self._contradicting[name] = in_a_row
             check["in_a_row"] = in_a_row
@@ -337,10 +339,7 @@ class PerceptionWorld:
                             "and %.1f deg tilted from its goal (%d checks in a row): not "
                             "assembled", name, lateral * 1e3, along * 1e3, math.degrees(tilt),
                             in_a_row)
-                self.state.mark_undone(name)
-                self._estimates[name] = e
-                self._beliefs[name] = Belief(e.pose, PoseSource.CAMERA, e.confidence,
-                                             self._now(), hidden)
+                self._withdraw(name, e, hidden)
             elif bad:
                 log.info("perception: %s booked home, seen %.1f mm beside, %.1f mm along, "
                          "%.1f deg tilted (%d in a row; the booking stands)", name,
@@ -348,6 +347,20 @@ class PerceptionWorld:
             else:
                 self._beliefs[name] = replace(b, stamp=self._now(), occlusion=hidden)
         self._last_check[name] = check
+
+    def _withdraw(self, name: str, e: PoseEstimate, hidden: float) -> None:
+        self.state.mark_undone(name)
+        self._contradicting.pop(name, None)
+        self._estimates[name] = e
+        self._beliefs[name] = Belief(e.pose, PoseSource.CAMERA, e.confidence, self._now(), hidden)
+
+    def withdraw(self, name: str) -> None:
+        """Withdraw the booking of an assembled part the camera contradicts (its last check):
+        not assembled any more, and the camera's pose is the belief from now on."""
+        check = self._last_check.get(name)
+        if name not in self.state.done or not check or not check.get("contradicts"):
+            raise ValueError(f"{name!r} is not a booked part that the camera contradicts")
+        self._withdraw(name, *self._checked[name])
 
     def contradicted(self, name: str) -> dict | None:
         """The last camera check of an assembled part when it contradicted the booking (the
@@ -367,6 +380,7 @@ class PerceptionWorld:
         self._beliefs[name] = Belief(pose, PoseSource.ASSEMBLED, 1.0, self._now())
         self._last_check.pop(name, None)
         self._contradicting.pop(name, None)
+        self._checked.pop(name, None)
 
     def disassembled(self, name: str) -> None:
         """Withdraw an assembly booking: the part must be found again."""

@@ -30,16 +30,23 @@ def look_again(ctx, names: list[str]) -> Generator[None, None, list[str]]:
     need = [n for n in names if ctx.world.needs_look(n)]
     if not need:
         return []
-    home = np.array(ctx.task.workcell.robot.home, float)
-    if np.max(np.abs(ctx.backend.joint_positions() - home)) > AT_HOME_TOL:
-        moved = yield from plan_and_execute(ctx, (home,))
-        if not moved.ok:
-            log.info("look again at %s: no way home (%s); estimating from here", need,
-                     moved.message)
+    yield from out_of_view(ctx, f"look again at {need}")
     ctx.world.refresh(need)
     log.info("looked again at %s: %s", ", ".join(need),
              ", ".join(f"{n} {'seen' if ctx.world.seen(n) else 'not seen'}" for n in need))
     return need
 
 
-__all__ = ["look_again", "AT_HOME_TOL"]
+def out_of_view(ctx, why: str) -> Generator[None, None, bool]:
+    """Move the arm home (out of the camera's view) unless it is there; returns whether it is
+    there (a failure to get there is logged: the caller then sees from where the arm is)."""
+    home = np.array(ctx.task.workcell.robot.home, float)
+    if np.max(np.abs(ctx.backend.joint_positions() - home)) <= AT_HOME_TOL:
+        return True
+    moved = yield from plan_and_execute(ctx, (home,))
+    if not moved.ok:
+        log.info("%s: no way home (%s); estimating from here", why, moved.message)
+    return bool(moved.ok)
+
+
+__all__ = ["look_again", "out_of_view", "AT_HOME_TOL"]

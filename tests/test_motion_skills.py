@@ -69,9 +69,9 @@ def scene_ctx(request):
     scene.close()
 
 
-def test_registry_holds_the_four_primitives_and_refuses_duplicates():
+def test_registry_holds_the_model_based_primitives_and_refuses_duplicates():
     reg = register_motion_skills(SkillRegistry())
-    assert reg.names() == ["GRASP", "MOVE", "PLACE", "REORIENT"]
+    assert reg.names() == ["GRASP", "INSPECT", "MOVE", "PLACE", "REORIENT"]
     with pytest.raises(SkillRegistryError, match="already registered"):
         register_motion_skills(reg)
 

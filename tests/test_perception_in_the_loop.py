@@ -483,3 +483,42 @@ class _HandAt:
 
     def __getattr__(self, name):
         return getattr(self._inner, name)
+
+
+@pytest.mark.sim
+def test_inspect_withdraws_a_booking_the_camera_contradicts_look_after_look():
+    """INSPECT looks from home: a booked part where its booking says is kept; one moved off it
+    (as test set-up) is seen so in both looks, withdrawn, and INSPECT fails ``contradicted``."""
+    from perception.world import PerceptionWorld, PoseSource
+    from skills.inspect import Inspect
+    from skills.motion import MotionContext, MotionServices
+
+    task, scene = _beam()
+    try:
+        be = scene.backend
+        world = PerceptionWorld(be, task)
+        ctx = MotionContext(be, world, task, MotionServices.build(task, seed=0))
+        truth = be.body_pose("leg_1")
+        world.state.mark_done("leg_1")
+        world.assembled("leg_1", truth)
+
+        def run(gen):
+            try:
+                while True:
+                    next(gen)
+                    be.step(1)
+            except StopIteration as stop:
+                return stop.value
+
+        r = run(Inspect().execute(ctx, Inspect.Params()))
+        assert r.ok, r.message
+        assert "leg_1" in world.state.done and r.details["withdrawn"] == []
+        be.reset_body_pose("leg_1", Pose(tuple((truth.p + [0.05, 0.0, 0.0]).tolist()),
+                                         truth.orientation))
+        r = run(Inspect().execute(ctx, Inspect.Params(looks=2)))
+        assert not r.ok and r.reason == "contradicted" and r.details["withdrawn"] == ["leg_1"]
+        assert "leg_1" not in world.state.done
+        assert world.belief("leg_1").source is PoseSource.CAMERA
+        assert world.part_pose("leg_1").distance_to(be.body_pose("leg_1"))[0] < 0.01
+    finally:
+        scene.close()

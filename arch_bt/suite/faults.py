@@ -254,6 +254,9 @@ class NoisyWorld:
     def camera_checks(self) -> dict[str, dict]:
         return self._inner.camera_checks()
 
+    def withdraw(self, name: str) -> None:
+        self._inner.withdraw(name)
+
     def pose_source(self, name: str) -> str:
         return self._inner.pose_source(name)
 
