@@ -132,6 +132,13 @@ class SkillRegistry:
             raise SkillRegistryError(f"{skill!r} has no name")
         if name in self._skills:
             raise SkillRegistryError(f"skill {name!r} is already registered")
+        missing = [m for m in ("preconditions", "execute", "postconditions")
+                   if not callable(getattr(skill, m, None))]
+        if not isinstance(getattr(skill, "Params", None), type):
+            missing.append("Params")
+        if missing:
+            raise SkillRegistryError(f"skill {name!r} lacks {', '.join(missing)}: a skill "
+                                     "implements arch_bt.skill.Skill")
         self._skills[name] = skill
         return skill
 

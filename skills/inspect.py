@@ -11,8 +11,8 @@ own sensor noise); a part contradicted by every look is not assembled any more
 INSPECT fails with ``contradicted``, so a tree can go back to assembling. A part the camera does
 not see well in some look keeps its booking. With true poses there is nothing to inspect.
 
-Preconditions: the hand holds nothing (it goes home). Postcondition: every booked part is one
-the camera did not contradict.
+Preconditions: the hand holds nothing (it goes home). Postcondition: none beyond its result
+(it moves no part; what it found is in its result and in the bookings it withdrew).
 """
 
 from __future__ import annotations
@@ -44,6 +44,9 @@ class Inspect:
         if ctx.world.state.held is not None:
             return [Violation(Reason.GRIPPER_NOT_EMPTY,
                               f"the gripper holds {ctx.world.state.held!r}")]
+        return []
+
+    def postconditions(self, ctx, params) -> list[Violation]:
         return []
 
     def execute(self, ctx, params) -> SkillRun:

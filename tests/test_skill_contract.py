@@ -71,3 +71,18 @@ def test_registry_rejects_duplicates_and_names_the_known_skills():
         reg.register(Count())
     with pytest.raises(SkillRegistryError, match="unknown skill 'GRASP'; registered: COUNT"):
         reg.get("GRASP")
+
+
+def test_registry_refuses_a_skill_that_does_not_implement_the_protocol():
+    class NoPost:
+        name = "HALF"
+        Params = Count.Params
+
+        def preconditions(self, ctx, params):
+            return []
+
+        def execute(self, ctx, params):
+            yield
+
+    with pytest.raises(SkillRegistryError, match="'HALF' lacks postconditions"):
+        SkillRegistry().register(NoPost())
