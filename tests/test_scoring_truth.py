@@ -60,3 +60,20 @@ def test_ground_truth_scoring_counts_only_parts_truly_within_tolerance():
         g = task.goal_pose(p)
         be.poses[p] = Pose(tuple((g.p + [0.0, 0.0, 0.023]).tolist()), g.orientation)
     assert truly_assembled(task, be) == set(task.movable_parts) - {"leg_1"}
+
+
+@pytest.mark.parametrize("task_name, leg", [("beam", "leg_2"), ("stool", "leg_1")])
+def test_a_foot_seated_on_a_leg_inserted_end_for_end_is_home(task_name, leg):
+    """A leg is the same object upside down: inserted so, its frame is turned over, and the
+    foot's goal it carries must be taken in its other frame (measured: Beam feet seated exactly
+    were scored 70 mm off and upside down)."""
+    from arch_bt.tasks import load_task
+
+    task = load_task(REPO / "tasks" / f"{task_name}.yaml")
+    be = FakeBackend(task)
+    for p in task.movable_parts:
+        be.poses[p] = task.goal_pose(p)
+    flip = task.geometry(leg).flip
+    assert flip is not None
+    be.poses[leg] = task.goal_pose(leg) @ flip  # the same leg, the same place, end for end
+    assert truly_assembled(task, be) == set(task.movable_parts)

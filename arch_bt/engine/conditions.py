@@ -93,12 +93,29 @@ class InsertionError:
 
 def goal_relative_to_receptacle(task: Any, world: Any, part: str) -> Pose:
     """The part's goal where its receptacle *is* (estimated), not where it should be: a foot's
-    goal follows its leg even if the leg went in a little off nominal."""
+    goal follows its leg even if the leg went in a little off nominal.
+
+    A receptacle that is the same object upside down (a leg: ``flip``) carries the goal in
+    whichever of its two frames is nearer its nominal one: a leg inserted end for end has its
+    frame turned over, and the goal carried by that frame was 70 mm off and upside down (measured:
+    feet seated exactly on such legs were scored "not assembled" on the Beam)."""
     spec = task.part(part)
     recep = spec.goal.receptacle
     recep_nominal = task.world_pose(recep)
-    recep_actual = world.part_pose(recep) if not task.part(recep).fixed else recep_nominal
+    if task.part(recep).fixed:
+        return task.goal_pose(part)
+    recep_actual = world.part_pose(recep)
+    flip = task.geometry(recep).flip
+    if flip is not None:
+        turned = recep_actual @ flip
+        if _tilt(turned, recep_nominal) < _tilt(recep_actual, recep_nominal):
+            recep_actual = turned
     return recep_actual @ recep_nominal.inverse() @ task.goal_pose(part)
+
+
+def _tilt(a: Pose, b: Pose) -> float:
+    """Angle (rad) between the z axes of ``a`` and ``b``."""
+    return math.acos(float(np.clip(a.rotation[:, 2] @ b.rotation[:, 2], -1.0, 1.0)))
 
 
 def insertion_error(task: Any, world: Any, part: str) -> InsertionError:
