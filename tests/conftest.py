@@ -8,6 +8,16 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def bench_module(name: str):
+    """A script of bench/ (not a package) imported as a module, for its tests."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, REPO / "bench" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 WORKCELL = REPO / "tasks" / "workcells" / "panda_table.yaml"
 FMB_CAD = REPO.parent / "shared" / "fmb_cad"  # external test data; never needed at run time
 

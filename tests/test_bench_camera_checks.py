@@ -8,11 +8,9 @@ import json
 
 from arch_bt.engine.trace import TRACE_SCHEMA
 from arch_bt.tasks import load_task
-from tests.conftest import REPO
+from tests.conftest import REPO, bench_module
 
-spec = importlib.util.spec_from_file_location("camera_checks", REPO / "bench" / "camera_checks.py")
-camera_checks = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(camera_checks)
+camera_checks = bench_module("camera_checks")
 
 TASK = REPO / "tasks" / "beam.yaml"
 

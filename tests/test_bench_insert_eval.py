@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import pytest
 
-from tests.conftest import REPO
+from tests.conftest import bench_module
 
-spec = importlib.util.spec_from_file_location("insert_eval", REPO / "bench" / "insert_eval.py")
-insert_eval = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(insert_eval)
+insert_eval = bench_module("insert_eval")
 
 
 def test_mcnemar_exact_p_values():

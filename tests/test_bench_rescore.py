@@ -8,11 +8,9 @@ import json
 
 from arch_bt.engine.trace import TRACE_SCHEMA
 from arch_bt.tasks import load_task
-from tests.conftest import REPO
+from tests.conftest import REPO, bench_module
 
-spec = importlib.util.spec_from_file_location("rescore", REPO / "bench" / "rescore.py")
-rescore = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(rescore)
+rescore = bench_module("rescore")
 
 TASK = REPO / "tasks" / "beam.yaml"
 
