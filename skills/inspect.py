@@ -62,7 +62,8 @@ class Inspect:
         unseen: set[str] = set()
         for _ in range(params.looks):
             world.refresh(booked)
-            seen = {n for n in booked if world.camera_checks().get(n, {}).get("seen")}
+            checks = world.camera_checks()
+            seen = {n for n in booked if checks.get(n, {}).get("seen")}
             unseen |= set(booked) - seen
             against &= {n for n in seen if world.contradicted(n)}
             yield

@@ -146,20 +146,23 @@ class Reorient:
         if pre:
             return SkillResult.from_violations(pre)
         mo = ctx.motion
-        held = ctx.world.state.held == params.part
-        if held and self._reachable_stand(ctx, params, mo.tcp_from_held)[0] is None:
-            # held with a grasp that cannot stand it in the fixture (a plain GRASP of the lying
-            # part: its side grasp is chosen for reach, not for the fixture): put it down and
-            # pick it up again, with a grasp that can, or from above if it now stands
-            r = yield from self._put_down_and_regrasp(ctx, params)
-            if r is not None:
-                return r
-        elif not held:
+        stand = None
+        if ctx.world.state.held == params.part:
+            stand, _ = self._reachable_stand(ctx, params, mo.tcp_from_held)
+            if stand is None:
+                # held with a grasp that cannot stand it in the fixture (a plain GRASP of the
+                # lying part: its side grasp is chosen for reach, not for the fixture): put it
+                # down and pick it up again, with a grasp that can, or from above if it now stands
+                r = yield from self._put_down_and_regrasp(ctx, params)
+                if r is not None:
+                    return r
+        else:
             r = yield from Grasp().execute(ctx, Grasp.Params(params.part),
                                            accept=lambda tcp: self._stands_from(ctx, params, tcp))
             if not r.ok:
                 return r
-        stand, _ = self._reachable_stand(ctx, params, mo.tcp_from_held)
+        if stand is None:  # the grasp is new: where it stands the part
+            stand, _ = self._reachable_stand(ctx, params, mo.tcp_from_held)
         if stand is None:  # none reachable: the nominal one, whose PLACE says why
             stand = self.stand_pose(ctx, params, mo.tcp_from_held)
         r = yield from Place().execute(ctx, Place.Params(params.part, stand, approach=PLACE_APPROACH,
