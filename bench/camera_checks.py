@@ -26,21 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from arch_bt.engine import read_trace  # noqa: E402
 from arch_bt.engine.conditions import insertion_error  # noqa: E402
-from arch_bt.geometry import Pose  # noqa: E402
+from arch_bt.suite.episode import RecordedPoses  # noqa: E402
 from arch_bt.tasks import load_task  # noqa: E402
-
-
-class _Truth:
-    """The true poses of one snapshot, as a world model for :func:`insertion_error`."""
-
-    def __init__(self, task, poses: dict[str, list[float]]):
-        self._task, self._poses = task, poses
-
-    def part_pose(self, name: str) -> Pose:
-        if name in self._poses:
-            p = self._poses[name]
-            return Pose(tuple(p[:3]), tuple(p[3:7]))
-        return self._task.world_pose(name)
+from arch_bt.world import GroundTruthWorld  # noqa: E402
 
 
 IN_A_ROW = (1, 2, 3)  # the unbook_after rules scored
@@ -63,7 +51,7 @@ def score_run(run: Path) -> dict:
             checks, truth = snap.get("checks"), snap.get("parts")
             if not checks or not truth:
                 continue
-            world = _Truth(task, truth)
+            world = GroundTruthWorld(RecordedPoses(truth))
             for part, c in checks.items():
                 key = tuple(sorted(c.items()))
                 if last.get(part) == key:

@@ -22,20 +22,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from arch_bt.engine import read_trace  # noqa: E402
-from arch_bt.geometry import Pose  # noqa: E402
-from arch_bt.suite.episode import truly_assembled  # noqa: E402
+from arch_bt.suite.episode import RecordedPoses, truly_assembled  # noqa: E402
 from arch_bt.tasks import load_task  # noqa: E402
-
-
-class _Poses:
-    """The true poses of one snapshot, as the backend the scorer reads."""
-
-    def __init__(self, poses: dict[str, list[float]]):
-        self._poses = poses
-
-    def body_pose(self, name: str) -> Pose:
-        p = self._poses[name]
-        return Pose(tuple(p[:3]), tuple(p[3:7]))
 
 
 def rescore(run: Path, task_file: Path | None = None) -> dict:
@@ -49,7 +37,7 @@ def rescore(run: Path, task_file: Path | None = None) -> dict:
         if trace.result is None or trace.result.get("status") != "success":
             continue  # the robot did not finish: the scorer's verdict is not the question
         snaps = [s for s in trace.of_type("snapshot") if s.get("parts")]
-        truly = truly_assembled(task, _Poses(snaps[-1]["parts"]))
+        truly = truly_assembled(task, RecordedPoses(snaps[-1]["parts"]))
         if truly == set(task.movable_parts):
             rec["success"] = True
             rec["extra"]["rescored"] = {"was": "not_assembled", "truly_assembled": sorted(truly)}

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from arch_bt.geometry import Pose
 from arch_bt.reasons import Reason
 from arch_bt.suite.metrics import Attempt, TrialRecord
 from arch_bt.suite.spec import SuiteSpec
@@ -218,6 +219,18 @@ def write_start_image(world: Any, path: Path) -> None:
             write_png(path, img)
     except Exception:  # noqa: BLE001 - logged; the trial goes on without its picture
         log.warning("no start image for %s", path, exc_info=True)
+
+
+class RecordedPoses:
+    """The true poses of a trace's snapshot (``parts``: name -> [x, y, z, qx, qy, qz, qw]), read
+    as a backend's (``body_pose``), so that a trace can be scored after the run."""
+
+    def __init__(self, poses: dict[str, list[float]]):
+        self._poses = poses
+
+    def body_pose(self, name: str) -> Pose:
+        p = self._poses[name]
+        return Pose(tuple(p[:3]), tuple(p[3:7]))
 
 
 def truly_assembled(task: Any, backend: Any) -> set[str]:
