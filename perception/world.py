@@ -139,7 +139,6 @@ class PerceptionWorld:
         if unbook_after is not None and unbook_after < 1:
             raise ValueError(f"unbook_after must be at least 1 or None, got {unbook_after}")
         self.unbook_after = unbook_after
-        self._contradicting: dict[str, int] = {}  # assembled part -> contradicting checks in a row
         self._checked: dict[str, tuple[PoseEstimate, float]] = {}  # its last seen check's estimate
         self.state = _TrackingState(self._held_changed, state)
         self._estimates: dict[str, PoseEstimate] = {}
@@ -317,7 +316,9 @@ class PerceptionWorld:
 
     def _check_assembled(self, name: str, e: PoseEstimate, hidden: float, good: bool) -> None:
         b = self._beliefs[name]
-        check = {"seen": good, "occlusion": round(hidden, 3)}
+        # contradicting checks in a row: a check that does not see the part keeps the count
+        in_a_row = self._last_check.get(name, {}).get("in_a_row", 0)
+        check = {"seen": good, "occlusion": round(hidden, 3), "in_a_row": in_a_row}
         if good:
             d = e.pose.p - b.pose.p
             axis = b.pose.rotation[:, 2]
@@ -329,8 +330,7 @@ class PerceptionWorld:
             check.update(lateral_m=round(lateral, 4), along_m=round(along, 4),
                          tilt_rad=round(tilt, 4), contradicts=bool(bad))
             self._checked[name] = (e, hidden)
-            in_a_row = self._contradicting.get(name, 0) + 1 if bad else 0
-            self._contradicting[name] = in_a_row
+            in_a_row = in_a_row + 1 if bad else 0
             check["in_a_row"] = in_a_row
             if bad and self.unbook_after is not None and in_a_row >= self.unbook_after:
                 # the part is not where INSERT left it: the booking is withdrawn, and the
@@ -350,7 +350,6 @@ class PerceptionWorld:
 
     def _withdraw(self, name: str, e: PoseEstimate, hidden: float) -> None:
         self.state.mark_undone(name)
-        self._contradicting.pop(name, None)
         self._estimates[name] = e
         self._beliefs[name] = Belief(e.pose, PoseSource.CAMERA, e.confidence, self._now(), hidden)
 
@@ -379,7 +378,6 @@ class PerceptionWorld:
         """Book ``name`` home at ``pose`` (its goal on the receptacle, as INSERT computed it)."""
         self._beliefs[name] = Belief(pose, PoseSource.ASSEMBLED, 1.0, self._now())
         self._last_check.pop(name, None)
-        self._contradicting.pop(name, None)
         self._checked.pop(name, None)
 
     def disassembled(self, name: str) -> None:
