@@ -8,6 +8,15 @@ was not pointing down). Preconditions: the gripper holds ``o``; the target is co
 (the held part ``clearance`` above it does not intersect anything) and reachable.
 Postcondition: the part rests at ``p_p`` within ``tol_pos`` / ``tol_rot``.
 
+Two contacts end PLACE as a failure with the part still in the hand (the arbiter can try
+again; nothing is let go where it cannot stand): a load at the approach pose that was not there
+before the planned move (the held part, off its booked grasp, struck something on the way), and
+a descent stopped by its force guard more than ``EARLY_CONTACT`` above the place pose (the part
+landed on something else: the FMB fixture's wall top, measured: a squarecircle let go there,
+49 mm above the base plate, fell off the fixture). ``approach_offset`` moves the approach pose
+sideways, so that the descent comes in at a slant: REORIENT comes down in front of the
+fixture's wall and closes in on it only below its top edge.
+
 Without a pose (``pose: None``, what a tree gives when it offers PLACE as a recovery) the part
 is *put down*: :mod:`skills.put_down` picks a free, reachable resting spot in the grasp region,
 standing the part upright when the hand can (a part picked up on its side is stood up, so that
@@ -38,6 +47,12 @@ NOT_IN_HAND_MARGIN = 0.03
 RELEASE_TRIES = 3  # attempts to open the fingers, backing off between them
 RELEASE_MIN_OPENING = 0.005  # m the fingers must open by to count as released
 RELEASE_BACK_OFF = 0.002  # m along -approach between attempts
+#: m: a descent stopped by its guard farther than this above the place pose met something else
+EARLY_CONTACT = 0.015
+#: N: a change of the wrist load between before the planned move and the approach pose beyond
+#: this is a contact (the payload is the same; settled arm, filtered sensor: < 2 N measured)
+APPROACH_CONTACT = 15.0
+SETTLE_STEPS = 10  # control steps at the approach pose before the sensor is read and tared
 
 
 log = logging.getLogger(__name__)
@@ -57,6 +72,7 @@ class Place:
         approach: float = 0.06  # m above the target for the planned move
         clearance: float = 0.003  # m: the target is checked this far above the support
         press: float = 0.01  # m: the descent may continue this far below the target
+        approach_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, world: of the approach
         speed: float = 0.03  # m/s descent
         tol_pos: float = 0.005
         tol_rot_deg: float = 5.0
@@ -91,11 +107,17 @@ class Place:
             return None, [reached]
         return (params.pose, *reached), []
 
+    @staticmethod
+    def approach_pose(tcp: Pose, params) -> Pose:
+        """The TCP pose the planned move goes to: ``approach`` above the TCP target, moved by
+        ``approach_offset``."""
+        p = tcp.p + np.array([0.0, 0.0, params.approach]) + np.asarray(params.approach_offset, float)
+        return Pose(tuple(p.tolist()), tcp.orientation)
+
     def _reach(self, ctx, mo, pose: Pose, params) -> "tuple[Pose, np.ndarray] | Violation":
         """(TCP target, arm configuration above it), or why the arm cannot put the part there."""
         tcp = pose @ mo.tcp_from_held.inverse()
-        above = _raised(tcp, params.approach)
-        a = mo.ik(ctx.backend, above)
+        a = mo.ik(ctx.backend, self.approach_pose(tcp, params))
         if not a.ok:
             return Violation(a.reason, f"above the place pose: {a.message}")
         t = mo.ik(ctx.backend, _raised(tcp, params.clearance), seed=a.solutions[0])
@@ -201,15 +223,33 @@ class Place:
         be, mo = ctx.backend, ctx.motion
         g = ctx.task.workcell.gripper
         try:
+            before = be.wrench()[:3].copy()
             r = yield from plan_and_execute(ctx, (q_above,))
             if not r.ok:
                 return r
-            yield from wait(10)
+            yield from wait(SETTLE_STEPS)
+            load = float(np.linalg.norm(be.wrench()[:3] - before))
+            if load > APPROACH_CONTACT:
+                return (yield from self._abort(ctx, params, f"unexpected contact at the approach "
+                                                            f"pose: {load:.0f} N"))
             be.tare_wrench()
-            m = yield from linear(be, _raised(tcp, -params.press), speed=params.speed,
-                                  guard=ForceGuard(threshold=6.0))
+            guard = ForceGuard(threshold=6.0)
+            if any(params.approach_offset):  # slant in to just above the target, then down
+                m = yield from linear(be, _raised(tcp, params.clearance), speed=params.speed,
+                                      guard=guard)
+                if m.outcome is MoveOutcome.REACHED:
+                    m = yield from linear(be, _raised(tcp, -params.press), speed=params.speed,
+                                          guard=guard)
+            else:
+                m = yield from linear(be, _raised(tcp, -params.press), speed=params.speed,
+                                      guard=guard)
             if m.outcome is MoveOutcome.NO_IK:
                 return SkillResult.failure(Reason.NO_IK, "descent left the reachable space")
+            high = float(be.ee_pose().p[2] - tcp.p[2])
+            if m.outcome is MoveOutcome.FORCE_GUARD and high > EARLY_CONTACT:
+                return (yield from self._abort(ctx, params, f"the descent met something "
+                                                            f"{high * 1000:.0f} mm above the "
+                                                            f"place pose ({m.peak_force:.0f} N)"))
             width = be.gripper_width()
             opened = yield from self._open(be, min(g.max_width, width + 0.02), g.grasp_force)
             if not opened:
@@ -231,6 +271,14 @@ class Place:
                                        target=pose)
         finally:
             hold_position(be)
+
+    @staticmethod
+    def _abort(ctx, params, why: str) -> SkillRun:
+        """Back up to the approach height, the part still in the hand: COLLISION."""
+        be = ctx.backend
+        log.info("PLACE %s: %s; not letting go", params.part, why)
+        yield from linear(be, _raised(be.ee_pose(), params.approach), speed=0.05)
+        return SkillResult.failure(Reason.COLLISION, f"{why}; {params.part} still held")
 
     def postconditions(self, ctx, params) -> list[Violation]:
         target, tol_pos, tol_rot = params.pose, params.tol_pos, params.tol_rot_deg

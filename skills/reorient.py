@@ -13,7 +13,13 @@ Sequence (all by physics; the peg is only ever moved by the fingers and by gravi
    :func:`arch_bt.cad.fmb.fmb_fixture`): the target part pose stands the peg on the base plate
    ``wall_gap`` in front of the back wall, so that the wall catches it if it tips. The TCP then
    points sideways (the side grasp turned by 90 deg), which the planner and IK handle like any
-   other pose.
+   other pose. The planned move ends above the stand pose and away from the wall by how far
+   the held part's pose may be off (the world model's ``held_pose_uncertainty``: zero with true
+   poses), so that the descent slants in to the wall only below its top edge (measured: a
+   squarecircle held 4 deg off its booked grasp, brought straight down 4 mm from the wall,
+   caught its top edge). If PLACE stops on a contact with the part still in the hand, the
+   part is put down and grasped again (a new grasp, a new in-hand pose) and the fixture is
+   tried once more.
 3. Regrasp it from above (GRASP, top-down).
 
 Postcondition: the peg is held with its z axis within ``upright_tol_deg`` of vertical.
@@ -105,6 +111,18 @@ class Reorient:
         flips = (False, True) if geom.flip_symmetric else (False,)
         return [self.stand_pose(ctx, params, tcp_from_part, t, f) for f in flips for t in turns]
 
+    def place_params(self, ctx, params, stand: Pose) -> Place.Params:
+        """PLACE's parameters for standing the part at ``stand``: the approach moved away from
+        the wall by the held part's pose uncertainty (lateral, and its tilt over the part's
+        reach from its frame)."""
+        lat, ang = ctx.world.held_pose_uncertainty
+        reach = float(np.max(np.linalg.norm(np.concatenate(ctx.task.geometry(params.part).collision),
+                                            axis=1)))
+        away = (fixture_pose(ctx) @ slot_site()).rotation[:, 0] * (lat + reach * math.sin(ang))
+        return Place.Params(params.part, stand, approach=PLACE_APPROACH,
+                            clearance=_place_clearance(params), tol_pos=0.02, tol_rot_deg=20.0,
+                            approach_offset=tuple(float(v) for v in away))
+
     def _reachable_stand(self, ctx, params, tcp_from_part: Pose) -> tuple[Pose | None, str]:
         """The first stand pose whose approach and release poses the arm reaches holding the
         part with this grasp (the caller attaches the part in the collision world), or why
@@ -113,8 +131,9 @@ class Reorient:
         why = "no stand pose"
         for stand in self.stand_poses(ctx, params, tcp_from_part):
             target = stand @ tcp_from_part.inverse()
-            for dz in (PLACE_APPROACH, _place_clearance(params)):
-                up = Pose(tuple((target.p + [0.0, 0.0, dz]).tolist()), target.orientation)
+            pp = self.place_params(ctx, params, stand)
+            for up in (Place.approach_pose(target, pp),
+                       Pose(tuple((target.p + [0.0, 0.0, pp.clearance]).tolist()), target.orientation)):
                 ans = mo.ik(ctx.backend, up)
                 if not ans.ok:
                     why = f"fixture pose {ans.reason}: {ans.message}"
@@ -161,13 +180,13 @@ class Reorient:
                                            accept=lambda tcp: self._stands_from(ctx, params, tcp))
             if not r.ok:
                 return r
-        if stand is None:  # the grasp is new: where it stands the part
-            stand, _ = self._reachable_stand(ctx, params, mo.tcp_from_held)
-        if stand is None:  # none reachable: the nominal one, whose PLACE says why
-            stand = self.stand_pose(ctx, params, mo.tcp_from_held)
-        r = yield from Place().execute(ctx, Place.Params(params.part, stand, approach=PLACE_APPROACH,
-                                                         clearance=_place_clearance(params),
-                                                         tol_pos=0.02, tol_rot_deg=20.0))
+        r = yield from self._into_fixture(ctx, params, stand)
+        if not r.ok and r.reason == Reason.COLLISION and ctx.world.state.held == params.part:
+            # stopped on a contact, still holding it: a new grasp gives a new in-hand pose
+            r = yield from self._put_down_and_regrasp(ctx, params)
+            if r is not None:
+                return r
+            r = yield from self._into_fixture(ctx, params, None)
         if not r.ok:
             return SkillResult.failure(r.reason, f"placing into the fixture: {r.message}", **dict(r.details))
         r = yield from Grasp().execute(ctx, Grasp.Params(params.part))
@@ -177,6 +196,15 @@ class Reorient:
         if post:
             return SkillResult.from_violations(post)
         return SkillResult.success(f"{params.part} stood up and regrasped")
+
+    def _into_fixture(self, ctx, params, stand: Pose | None) -> SkillRun:
+        """PLACE the held part standing in the fixture (at ``stand``, or where this grasp
+        reaches one)."""
+        if stand is None:  # the grasp is new: where it stands the part
+            stand, _ = self._reachable_stand(ctx, params, ctx.motion.tcp_from_held)
+        if stand is None:  # none reachable: the nominal one, whose PLACE says why
+            stand = self.stand_pose(ctx, params, ctx.motion.tcp_from_held)
+        return (yield from Place().execute(ctx, self.place_params(ctx, params, stand)))
 
     def _stands_from(self, ctx, params, tcp: Pose) -> str:
         """"" if the arm can stand the part up in the fixture when grasped at ``tcp``, else why.

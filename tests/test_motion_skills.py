@@ -159,6 +159,52 @@ def test_grasp_then_place_an_upright_peg(scene_ctx):
     assert be.body_pose("hexagon").distance_to(target)[0] < 0.005
 
 
+def test_place_that_lands_early_keeps_the_part_and_fails_with_collision(scene_ctx):
+    """The booked grasp has the peg 25 mm higher in the hand than it truly is (a bad in-hand
+    estimate): the descent meets the table that far above the place pose. PLACE must not let go
+    there; it backs up with the part still held, ``collision``."""
+    scene, ctx = scene_ctx
+    be = scene.backend
+    r = run_to_completion(Grasp().execute(ctx, Grasp.Params("hexagon")), be, 3000)
+    assert r.ok, r.message
+    closed = be.gripper_width()
+    world = _ShiftedWorld(be, "hexagon", (0.0, 0.0, 0.025))  # believed higher in the hand
+    world.state.held = "hexagon"
+    ctx = replace(ctx, world=world)
+    start = scene.placements["hexagon"].pose
+    target = Pose((0.42, -0.22, start.p[2]), start.orientation)
+    r = run_to_completion(Place().execute(ctx, Place.Params("hexagon", target)), be, 3000)
+    assert not r.ok and r.reason == "collision", r.message
+    assert "above the place pose" in r.message and "still held" in r.message
+    assert ctx.world.state.held == "hexagon"
+    assert abs(be.gripper_width() - closed) < 0.003  # the fingers stayed closed on it
+    assert be.body_pose("hexagon").p[2] > start.p[2] + 0.03  # lifted clear, in the hand
+
+
+def test_reorient_approaches_the_fixture_away_from_its_wall_by_the_held_pose_uncertainty():
+    """With an estimated in-hand pose (4 mm, 5 deg), PLACE's approach pose sits in front of the
+    fixture's wall by the lateral bound plus the tilt over the peg's reach; with true poses it
+    is straight above the stand pose."""
+    import math
+    from types import SimpleNamespace
+
+    from skills.reorient import fixture_pose, slot_site
+
+    t, reo = task("fmb"), Reorient()
+    params = Reorient.Params("squarecircle")
+    stand = Pose((0.3, 0.38, 0.06))
+    away = (fixture_pose(SimpleNamespace(task=t)) @ slot_site()).rotation[:, 0]
+    for unc, expected in (((0.0, 0.0), 0.0), ((0.004, math.radians(5.0)), None)):
+        ctx = SimpleNamespace(task=t, world=SimpleNamespace(held_pose_uncertainty=unc))
+        off = np.asarray(reo.place_params(ctx, params, stand).approach_offset)
+        if expected == 0.0:
+            assert np.allclose(off, 0.0)
+        else:
+            reach = np.max(np.linalg.norm(np.concatenate(t.geometry("squarecircle").collision), axis=1))
+            assert np.allclose(off, away * (0.004 + reach * math.sin(math.radians(5.0))))
+            assert off @ away > 0.008  # more than the 4 mm wall gap: clear of the wall's top edge
+
+
 def test_grasp_of_an_assembled_or_held_part_violates_preconditions(scene_ctx):
     _, ctx = scene_ctx
     ctx.world.state.done.add("hexagon")
