@@ -25,7 +25,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from arch_bt.engine import read_trace  # noqa: E402
-from arch_bt.engine.conditions import insertion_error  # noqa: E402
+from arch_bt.tasks.joints import insertion_error  # noqa: E402
 from arch_bt.suite.episode import RecordedPoses  # noqa: E402
 from arch_bt.tasks import load_task  # noqa: E402
 from arch_bt.world import GroundTruthWorld  # noqa: E402

@@ -3,7 +3,7 @@
 A trial the robot finished (its result a success) but the suite scored "not assembled" is scored
 again from the last snapshot of its trace (the true poses after the last primitive; nothing moves
 after it but the arm going home). Written for the scorer's fix of 2026-12-21: a foot seated on a
-leg inserted end for end was scored 70 mm off and upside down (``goal_relative_to_receptacle``
+leg inserted end for end was scored 70 mm off and upside down (``arch_bt.tasks.joints.joint_goal``
 ignored the leg's flip symmetry). Trials the robot did not finish keep their outcome.
 
     python bench/rescore.py runs/arch_beam_faults50_v5 --out results/arbiter/v4/rescored_beam_faults50.json

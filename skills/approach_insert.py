@@ -31,7 +31,7 @@ import numpy as np
 from arch_bt.geometry import Pose
 from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, SkillRun, Violation
-from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
+from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order, symmetric_goals, yaw_in_goal
 from skills.cartesian import linear
 from skills.insert.skill import InsertParams, InsertSkill, estimated_goal, pre_insert_tcp
 from skills.kinematics import CLEAR_OF_LIMITS
@@ -48,27 +48,12 @@ RETREAT_SPEED = 0.03  # m/s
 NEAR_AXIS = 0.01  # m: a TCP this close to the pre-insert axis, below it, is still at the hole
 ALIGN_TRIES = 2  # straight-line corrections onto the pre-insert pose after the transfer
 LOST_GRIP_WIDTH = 0.003  # m: fingers closer than this (or half the part's width) hold nothing
-CONTINUOUS_YAWS = 8  # goal yaws tried for a joint that fits at any yaw
 #: (deg) the most the hand's approach axis may be off the insertion direction: a part held from
 #: the side hardly goes in (the palm meets the receptacle before the part is home: on the FMB,
 #: 10 of the learned arbiter's 154 side-grasp attempts went home, the others timed out 16-29 mm
 #: short or jammed; results/arbiter/suite_arch_fmb180.json at 9b053dc); REORIENT, or PLACE and
 #: a grasp from above, come first
 MAX_GRASP_TILT_DEG = 45.0
-
-
-def symmetric_goals(goal: Pose, axis: Pose, order: int, part_yaw_in_goal: float = 0.0) -> list[Pose]:
-    """``goal`` turned about the joint's axis (``axis``: a frame in the part's frame, see
-    :func:`arch_bt.tasks.joints.joint_axis_in_part`) by every symmetry of the joint
-    (``order`` 0: any yaw, sampled), nearest first to ``part_yaw_in_goal`` (rad)."""
-    n = CONTINUOUS_YAWS if order == 0 else max(1, order)
-    period = 2 * np.pi / n
-    base = part_yaw_in_goal if order == 0 else 0.0  # any yaw fits: start from the part's own
-    yaws = [base + k * period for k in range(n)]
-    wrap = lambda a: (a + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
-    yaws.sort(key=lambda a: abs(wrap(a - part_yaw_in_goal)))
-    return [goal @ axis @ Pose.from_xyz_rpy((0.0, 0.0, 0.0), (0.0, 0.0, float(a))) @ axis.inverse()
-            for a in yaws]
 
 
 class ApproachAndInsert:
@@ -89,8 +74,7 @@ class ApproachAndInsert:
         order = joint_symmetry_order(task, params.part)
         if order == 1 or ctx.world.state.held != params.part:
             return goal
-        rel = (goal @ axis).inverse() @ (ctx.world.part_pose(params.part) @ axis)
-        yaw = float(np.arctan2(rel.rotation[1, 0], rel.rotation[0, 0]))
+        yaw = yaw_in_goal(task, params.part, goal, ctx.world.part_pose(params.part))
         mo = services_of(ctx)
         if mo is None:
             return goal

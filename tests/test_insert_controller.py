@@ -115,21 +115,3 @@ def test_a_bad_controller_config_is_rejected_with_its_name():
 def test_an_unknown_base_controller_is_named():
     with pytest.raises(ValueError, match="unknown INSERT base controller 'pid'"):
         make_base("pid", 0.016)
-
-
-def test_a_part_home_but_turned_in_its_joint_is_seated_though_not_within_the_goal_yaw():
-    import math
-    from types import SimpleNamespace
-
-    from skills.insert.observation import tip_error
-
-    tol = SimpleNamespace(depth=0.003, lateral=0.002, angle=math.radians(3.0))
-    goal, tip = Pose((0.5, 0.0, 0.1)), Pose()
-    c, s = math.cos(math.radians(2.1)), math.sin(math.radians(2.1))  # a 4.2 deg yaw
-    turned = goal @ Pose((0.0, 0.0, 0.0001), (0.0, 0.0, s, c))
-    e = tip_error(turned, goal, tip, z_symmetry_order=1)
-    assert e.seated(tol) and not e.within(tol)
-    assert math.degrees(e.angle) == pytest.approx(4.2, abs=1e-6) and e.tilt < 1e-9
-    c, s = math.cos(math.radians(2.0)), math.sin(math.radians(2.0))  # a 4 deg tilt about x
-    tilted = goal @ Pose((0.0, 0.0, 0.0001), (s, 0.0, 0.0, c))
-    assert not tip_error(tilted, goal, tip, z_symmetry_order=1).seated(tol)

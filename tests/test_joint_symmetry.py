@@ -10,7 +10,7 @@ import pytest
 from arch_bt.cad.fmb import peg_section
 from arch_bt.tasks import load_task
 from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order
-from skills.approach_insert import CONTINUOUS_YAWS, symmetric_goals
+from arch_bt.tasks.joints import CONTINUOUS_YAWS, symmetric_goals
 
 TASKS = Path(__file__).resolve().parents[1] / "tasks"
 

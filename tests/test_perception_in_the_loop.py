@@ -255,7 +255,7 @@ def test_a_symmetric_part_s_frame_is_a_label_not_an_error():
 
 
 def test_a_flip_symmetric_peg_seated_upside_down_is_inserted():
-    from arch_bt.engine.conditions import insertion_error
+    from arch_bt.tasks.joints import insertion_error
     from arch_bt.tasks import load_task
 
     task = load_task(REPO / "tasks" / "fmb.yaml")
@@ -424,7 +424,7 @@ def test_a_seated_part_is_booked_at_its_goal_unless_the_joint_corrected_the_goal
 
     ctx = fake_context()
     goal = ctx.task.goal_pose("leg_1")
-    err = SimpleNamespace(remaining=0.002)
+    err = SimpleNamespace(depth=0.002)
 
     def booked(offset):
         here = Pose(tuple((goal.p + offset).tolist()), goal.orientation)

@@ -23,7 +23,8 @@ from typing import Any
 from arch_bt.engine.arbiter import (Arbiter, ArbiterPolicy, Decision, DecisionRecord, Observation,
                                     Option)
 from arch_bt.engine.build import EngineTree, build_tree, default_node_registry
-from arch_bt.engine.conditions import ConditionRegistry, default_conditions, insertion_error
+from arch_bt.engine.conditions import ConditionRegistry, default_conditions
+from arch_bt.tasks.joints import insertion_error
 from arch_bt.engine.context import Clock, EngineContext, EngineError, EventBus
 from arch_bt.engine.loader import load_tree
 from arch_bt.engine.nodes import ConditionLeaf, ForEach, PrimitiveLeaf, SimTimeout

@@ -39,12 +39,12 @@ import numpy as np
 import py_trees
 from py_trees import common
 
-from arch_bt.engine.conditions import goal_relative_to_receptacle
 from arch_bt.engine.nodes import ConditionLeaf, PrimitiveLeaf, Runtime
 from arch_bt.engine.refs import interpolate
 from arch_bt.geometry import Pose
 from arch_bt.reasons import Reason
 from arch_bt.skill import Violation
+from arch_bt.tasks.joints import joint_goal
 
 Status = common.Status
 log = logging.getLogger(__name__)
@@ -188,7 +188,7 @@ def observe(ctx: Any, trigger: str, last_failure: str = "") -> Observation:
             continue
     for p in parts:
         try:
-            rel[p] = goal_relative_to_receptacle(task, world, p).inverse() @ parts[p]
+            rel[p] = joint_goal(task, world, p).inverse() @ parts[p]
         except LookupError:
             continue
     return Observation(ctx.clock.tick, ctx.clock.time, be.ee_pose(), float(be.gripper_width()),

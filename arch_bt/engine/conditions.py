@@ -18,11 +18,8 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from arch_bt.errors import ArchError
-from arch_bt.geometry import Pose
-from arch_bt.tasks.joints import joint_axis_in_part
+from arch_bt.tasks.joints import insertion_error
 
 #: argument kinds a condition declares
 ARG_KINDS = ("part", "body", "number")
@@ -76,68 +73,6 @@ class ConditionRegistry:
 
     def __iter__(self) -> Iterator[ConditionType]:
         return iter(self._items.values())
-
-
-# --- geometry ----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class InsertionError:
-    """How far a part is from its goal, in the goal frame."""
-
-    depth: float  # m, residual: > 0 means the part sits above its goal depth
-    lateral: float  # m
-    tilt: float  # rad, between the part's and the goal's z axes
-
-    def within(self, tol: Any) -> bool:
-        return self.depth <= tol.depth and self.lateral <= tol.lateral and self.tilt <= tol.angle
-
-
-def goal_relative_to_receptacle(task: Any, world: Any, part: str) -> Pose:
-    """The part's goal where its receptacle *is* (estimated), not where it should be: a foot's
-    goal follows its leg even if the leg went in a little off nominal.
-
-    A receptacle that is the same object upside down (a leg: ``flip``) carries the goal in
-    whichever of its two frames is nearer its nominal one: a leg inserted end for end has its
-    frame turned over, and the goal carried by that frame was 70 mm off and upside down (measured:
-    feet seated exactly on such legs were scored "not assembled" on the Beam)."""
-    spec = task.part(part)
-    recep = spec.goal.receptacle
-    recep_nominal = task.world_pose(recep)
-    if task.part(recep).fixed:
-        return task.goal_pose(part)
-    recep_actual = world.part_pose(recep)
-    flip = task.geometry(recep).flip
-    if flip is not None:
-        turned = recep_actual @ flip
-        if _tilt(turned, recep_nominal) < _tilt(recep_actual, recep_nominal):
-            recep_actual = turned
-    return recep_actual @ recep_nominal.inverse() @ task.goal_pose(part)
-
-
-def _tilt(a: Pose, b: Pose) -> float:
-    """Angle (rad) between the z axes of ``a`` and ``b``."""
-    return math.acos(float(np.clip(a.rotation[:, 2] @ b.rotation[:, 2], -1.0, 1.0)))
-
-
-def insertion_error(task: Any, world: Any, part: str) -> InsertionError:
-    """Measured on the joint's axis (a symmetric peg seated at another of its equivalent yaws
-    is home, even where its frame origin is off that axis, as the FMB star's is)."""
-    goal = goal_relative_to_receptacle(task, world, part)
-    axis = joint_axis_in_part(task, part)
-    pose = world.part_pose(part)
-    poses = [pose]
-    flip = task.geometry(part).flip
-    if flip is not None:
-        # the same object upside down (a hexagon peg, a leg): its frame is only a label
-        poses.append(pose @ flip)
-    best = None
-    for P in poses:
-        d = (goal @ axis).inverse() @ (P @ axis)
-        z = d.rotation[:, 2]
-        tilt = math.acos(float(np.clip(z[2], -1.0, 1.0)))
-        e = InsertionError(float(d.p[2]), float(np.hypot(d.p[0], d.p[1])), tilt)
-        if best is None or e.tilt < best.tilt:
-            best = e
-    return best
 
 
 # --- built-in conditions -----------------------------------------------------------------------

@@ -30,7 +30,7 @@ import numpy as np
 
 from arch_bt.engine.arbiter import (Decision, DecisionRecord, Observation, Option,
                                     failures_in_a_row)
-from arch_bt.engine.conditions import insertion_error
+from arch_bt.tasks.joints import insertion_error
 from arch_bt.errors import ArchError
 from arch_bt.reasons import Reason
 

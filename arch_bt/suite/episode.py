@@ -235,7 +235,7 @@ class RecordedPoses:
 
 def truly_assembled(task: Any, backend: Any) -> set[str]:
     """The movable parts that are within their tolerances in the simulator's true state."""
-    from arch_bt.engine.conditions import insertion_error
+    from arch_bt.tasks.joints import insertion_error
     from arch_bt.world import GroundTruthWorld
 
     truth = GroundTruthWorld(backend)

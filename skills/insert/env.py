@@ -30,12 +30,11 @@ from arch_bt.cad.registry import build_part
 from arch_bt.geometry import Pose, rpy_to_quat
 from arch_bt.reasons import Reason
 from arch_bt.tasks import TaskSpec, load_task
-from arch_bt.tasks.joints import cad_clearance_mm, joint_clearance
+from arch_bt.tasks.joints import InsertionError, cad_clearance_mm, joint_clearance, joint_error
 from arch_bt.world import AssemblyState, GroundTruthWorld
 from skills.insert.controller import (ACTION_DIM, ControllerConfig, TwistController, compose_action,
                                      make_base, rotvec_to_matrix)
-from skills.insert.observation import (OBS_DIM, InsertFrames, build_observation, tip_error,
-                                       wrench_in_goal)
+from skills.insert.observation import OBS_DIM, InsertFrames, build_observation, wrench_in_goal
 
 log = logging.getLogger(__name__)
 
@@ -236,7 +235,7 @@ class InsertEnv(gym.Env):
         self._tcp_from_part0 = be.ee_pose().inverse() @ be.body_pose(self.part)
         obs = self._observe(rng)
         err = self._error()
-        self.last_info = {"clearance_mm": self.clearance_mm, "remaining": err.remaining,
+        self.last_info = {"clearance_mm": self.clearance_mm, "remaining": err.depth,
                           "lateral": err.lateral}
         return obs, dict(self.last_info)
 
@@ -268,8 +267,9 @@ class InsertEnv(gym.Env):
                                     (be.body_pose(self.part) @ self.frames.tip).p))
         # The paper's objective: minus the distance to the goal (units of 5 cm, ~[-1.5, 0]).
         reward = -dist / 0.05
-        # Shaping 1: orientation is part of "pose"; weight 1 tolerance-angle ~ 0.02 (small).
-        reward -= 0.02 * min(err.angle / self.tolerances.angle, 5.0)
+        # Shaping 1: the tilt is part of "pose" (the yaw is what the joint lets it take, as in
+        # arch_bt.tasks.joints); weight 1 tolerance-angle ~ 0.02 (small).
+        reward -= 0.02 * min(err.tilt / self.tolerances.angle, 5.0)
         # Shaping 2: pushing harder than the controller's limit risks slipping the grasp.
         reward -= 0.05 * max(0.0, peak - cfg.controller.force_limit_z) / cfg.controller.force_limit_z
         terminated = success or bool(reason)
@@ -284,7 +284,7 @@ class InsertEnv(gym.Env):
         self._prev_action = cmd
         obs = self._observe(self.np_random)
         self.last_info = {"success": bool(success), "reason": reason or (Reason.TIMEOUT if truncated else ""),
-                          "remaining": err.remaining, "lateral": err.lateral, "angle": err.angle,
+                          "remaining": err.depth, "lateral": err.lateral, "tilt": err.tilt,
                           "clearance_mm": self.clearance_mm, "peak_force": peak,
                           "is_success": bool(success)}
         return obs, float(reward), bool(terminated), bool(truncated), dict(self.last_info)
@@ -302,9 +302,9 @@ class InsertEnv(gym.Env):
         self._last_obs = build_observation(self.backend, self.frames, w, self._prev_action)
         return self._last_obs
 
-    def _error(self):
-        return tip_error(self.backend.body_pose(self.part), self.true_goal, self.frames.tip,
-                               self.geometry.z_symmetry_order)
+    def _error(self) -> InsertionError:
+        """The task's one test of "inserted" (arch_bt.tasks.joints), on the true poses."""
+        return joint_error(self.task, self.part, self.backend.body_pose(self.part), self.true_goal)
 
     def _slipped(self) -> bool:
         now = self.backend.ee_pose().inverse() @ self.backend.body_pose(self.part)

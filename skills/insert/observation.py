@@ -102,39 +102,3 @@ def build_observation(backend: Backend, frames: InsertFrames, wrench_world: np.n
         np.asarray(prev_action, float),
     ])
     return np.clip(obs, -50.0, 50.0).astype(np.float32)
-
-
-@dataclass(frozen=True)
-class TipError:
-    """How far INSERT's part is from its goal, measured at its tip and with the yaw (INSERT's
-    own stopping test); the task's scoring of an assembled part is
-    :func:`arch_bt.engine.conditions.insertion_error`, on the joint's axis, without the yaw."""
-
-    remaining: float  # m, tip height above its goal along the goal z (>0: not deep enough)
-    lateral: float  # m, in the goal's xy plane
-    angle: float  # rad, the larger of the z-axis tilt and the yaw error (modulo symmetry)
-    tilt: float  # rad, the z-axis tilt alone
-
-    def within(self, tol) -> bool:
-        return self.remaining < tol.depth and self.lateral < tol.lateral and self.angle < tol.angle
-
-    def seated(self, tol) -> bool:
-        """Home as the task scores it (depth, lateral, tilt): the yaw of a part seated in its
-        joint is what the joint's clearance gives it (measured: real FMB pegs home 0.1 mm
-        short turned 4.2 deg in the real board's holes, against a 3 deg tolerance)."""
-        return self.remaining < tol.depth and self.lateral < tol.lateral and self.tilt < tol.angle
-
-
-def tip_error(part_pose: Pose, goal: Pose, tip: Pose, z_symmetry_order: int) -> TipError:
-    """How far ``part_pose`` is from the (true) ``goal``, measured at the tip."""
-    rel = (goal @ tip).inverse() @ (part_pose @ tip)
-    R = rel.rotation
-    tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
-    yaw = float(np.arctan2(R[1, 0], R[0, 0]))
-    if z_symmetry_order == 0:
-        yaw = 0.0
-    else:
-        period = 2 * np.pi / z_symmetry_order
-        yaw = (yaw + period / 2) % period - period / 2
-    return TipError(float(rel.p[2]), float(np.linalg.norm(rel.p[:2])), max(tilt, abs(yaw)),
-                          tilt)

@@ -37,10 +37,11 @@ from arch_bt.cad.registry import CAD_KINDS
 from arch_bt.geometry import Pose
 from arch_bt.reasons import Reason
 from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
-from arch_bt.tasks.joints import joint_axis_in_part, joint_clearance, joint_symmetry_order
+from arch_bt.tasks.joints import (InsertionError, joint_axis_in_part, joint_clearance, joint_error,
+                                  joint_goal, nearest_symmetric_goal)
 from arch_bt.tasks.spec import Tolerances
 from skills.insert.controller import ControllerConfig, TwistController, compose_action, make_base
-from skills.insert.observation import InsertFrames, build_observation, tip_error
+from skills.insert.observation import InsertFrames, build_observation
 
 log = logging.getLogger(__name__)
 
@@ -95,10 +96,7 @@ def success_tolerances(tol: Tolerances, world: Any) -> Tolerances:
 
 def estimated_goal(ctx: SkillContext, part: str) -> Pose:
     """The goal of ``part`` carried by the world model's estimate of its receptacle."""
-    task = ctx.task
-    recep = task.part(part).goal.receptacle
-    nominal = task.world_pose(recep)
-    return ctx.world.part_pose(recep) @ nominal.inverse() @ task.goal_pose(part)
+    return joint_goal(ctx.task, ctx.world, part)
 
 
 def pre_insert_tcp(task, part: str, goal: Pose, height: float = 0.008) -> Pose:
@@ -179,8 +177,8 @@ class InsertSkill:
         tol = success_tolerances(ctx.task.part(params.part).tolerances, ctx.world)
         if params.part not in ctx.world.state.done or not err.within(tol):
             return [Violation(Reason.NOT_INSERTED,
-                              f"{params.part}: {err.remaining * 1e3:.1f} mm short, "
-                              f"{err.lateral * 1e3:.1f} mm off, {np.degrees(err.angle):.1f} deg")]
+                              f"{params.part}: {err.depth * 1e3:.1f} mm short, "
+                              f"{err.lateral * 1e3:.1f} mm off, tilted {np.degrees(err.tilt):.1f} deg")]
         return []
 
     # ------------------------------------------------------------------ execution
@@ -233,7 +231,7 @@ class InsertSkill:
                     ctx.world.assembled(params.part, self._seated_pose(ctx, params.part,
                                                                        frames.goal, err))
                     details = dict(steps=k, seconds=k * be.control_dt, peak_force=peak,
-                                   remaining=err.remaining, lateral=err.lateral, angle=err.angle)
+                                   remaining=err.depth, lateral=err.lateral, tilt=err.tilt)
                     if params.release:
                         released = yield from self._release(ctx, params)
                         if not released:
@@ -258,12 +256,12 @@ class InsertSkill:
                         after = self._believed_error(ctx, params.part)
                         # judged as the task scores an assembled part (depth, lateral, tilt):
                         # seated, the part has the yaw its joint lets it take
-                        if not after.seated(tol):
+                        if not after.within(tol):
                             ctx.world.state.mark_undone(params.part)
                             return SkillResult.failure(
                                 Reason.PULLED_OUT,
                                 f"INSERT {params.part}: home, but after the release "
-                                f"{after.remaining * 1e3:.1f} mm short, {after.lateral * 1e3:.1f} mm "
+                                f"{after.depth * 1e3:.1f} mm short, {after.lateral * 1e3:.1f} mm "
                                 f"off, tilted {math.degrees(after.tilt):.1f} deg", **details)
                     if params.release and ctx.world.source != "ground_truth":
                         # a perception check after the release: the camera cannot say how deep
@@ -291,8 +289,8 @@ class InsertSkill:
                 yield
             err = self._believed_error(ctx, params.part)
             return SkillResult.failure(Reason.TIMEOUT, f"INSERT {params.part}: not home after {params.timeout_s:.1f} s "
-                                       f"({err.remaining * 1e3:.1f} mm short, {err.lateral * 1e3:.1f} mm off)",
-                                       peak_force=peak, remaining=err.remaining, lateral=err.lateral)
+                                       f"({err.depth * 1e3:.1f} mm short, {err.lateral * 1e3:.1f} mm off)",
+                                       peak_force=peak, remaining=err.depth, lateral=err.lateral)
         finally:
             ctl.hold()
 
@@ -374,23 +372,13 @@ class InsertSkill:
         frames = InsertFrames.for_part(goal, geom, task.part(params.part).goal.depth)
         if ctx.world.state.held != params.part:
             return frames
-        tcp = ctx.backend.ee_pose()
-        tcp_from_part = tcp.inverse() @ ctx.world.part_pose(params.part)
-        tip_world = tcp @ tcp_from_part @ geom.sites["tip"]
-        rel = (goal @ joint_axis_in_part(task, params.part)).inverse() @ tip_world
-        yaw = float(np.arctan2(rel.rotation[1, 0], rel.rotation[0, 0]))
-        order = joint_symmetry_order(task, params.part)
-        if order == 0:
-            turn = yaw
-        else:
-            period = 2 * np.pi / order
-            turn = period * round(yaw / period)
-        axis = joint_axis_in_part(task, params.part)  # the star's is not its frame origin
-        goal = goal @ axis @ Pose.from_xyz_rpy((0, 0, 0), (0.0, 0.0, turn)) @ axis.inverse()
+        part_pose = ctx.world.part_pose(params.part)
+        tcp_from_part = ctx.backend.ee_pose().inverse() @ part_pose
+        goal = nearest_symmetric_goal(task, params.part, goal, part_pose)
         return replace(frames, goal=goal, tcp_from_part=tcp_from_part)
 
     @staticmethod
-    def _seated_pose(ctx: SkillContext, part: str, goal: Pose, err) -> Pose:
+    def _seated_pose(ctx: SkillContext, part: str, goal: Pose, err: InsertionError) -> Pose:
         """The pose to book a seated part at: its goal on the receptacle's belief (the joint's
         walls hold it within the clearance of it; measured 0.7 mm median on Beam), unless the
         hand put it further from that goal than the clearance and the grasp's own error
@@ -404,16 +392,14 @@ class InsertSkill:
         lateral = float(np.linalg.norm(d - float(d @ axis) * axis))
         if lateral <= joint_clearance(ctx.task, part) + SEAT_DISAGREEMENT:
             return goal
-        p = here.p - max(0.0, float(err.remaining)) * axis
+        p = here.p - max(0.0, float(err.depth)) * axis
         return Pose(tuple(p.tolist()), here.orientation)
 
-    def _believed_error(self, ctx: SkillContext, part: str):
-        """Error of the part (world model's estimate) from the goal carried by the receptacle's
-        pose in the world model (ground truth with GroundTruthWorld)."""
-        goal = estimated_goal(ctx, part)
-        # Yaw counts modulo the joint's symmetry (a square foot on a round leg: any yaw).
-        return tip_error(ctx.world.part_pose(part), goal, joint_axis_in_part(ctx.task, part),
-                               joint_symmetry_order(ctx.task, part))
+    @staticmethod
+    def _believed_error(ctx: SkillContext, part: str) -> InsertionError:
+        """Error of the part from its goal, both as the world model has them (ground truth with
+        GroundTruthWorld): the task's one test of "inserted" (arch_bt.tasks.joints)."""
+        return joint_error(ctx.task, part, ctx.world.part_pose(part), estimated_goal(ctx, part))
 
 
 __all__ = ["InsertSkill", "InsertParams", "estimated_goal", "pre_insert_tcp", "DEFAULT_CHECKPOINT"]
