@@ -28,6 +28,14 @@ grasp from it and INSERT then pushed the leg's true tip onto the base's rim). A 
 but not seen well keeps its belief, marked ``stale``: :meth:`needs_look` tells a primitive to
 move the arm out of the view and look again before acting on it. An estimate sunk into the
 table top, or floating with nothing under it, is first moved onto it (:mod:`perception.support`).
+
+A part in clear view whose estimate is poor for what the view shows (low fitness, a high
+residual, a posed model the image contradicts; not only ``ambiguous``, which a view of a part
+lying on its side always is) is looked at again in up to ``relooks`` more frames, and the most
+confident estimate kept: the sensor's noise differs from frame to frame (measured: an upright
+FMB squarecircle estimated upside down in the first frame, poor with low fitness, an
+inconsistent view and ambiguous, was right in the next; the privileged oracle, told the part
+was upright, found every grasp of the estimate colliding with itself and gave up, FMB 3057).
 """
 
 from __future__ import annotations
@@ -43,7 +51,7 @@ import numpy as np
 from arch_bt.geometry import Pose
 from arch_bt.world import AssemblyState
 from perception.errors import PartNotPerceived
-from perception.estimator import PoseEstimate, PoseEstimator
+from perception.estimator import AMBIGUOUS, PoseEstimate, PoseEstimator
 from perception.models import model_from_geometry
 from perception.sensor import Sensor
 from perception.support import Box, onto_table
@@ -59,6 +67,8 @@ HELD_POSE_UNCERTAINTY = (0.004, math.radians(5.0))
 #: fraction of a part's camera-facing surface the robot may hide in a frame whose estimate of
 #: that part is still trusted to replace the belief
 MAX_OCCLUSION = 0.05
+#: more frames asked for a poor estimate of a part in clear view (see the module docstring)
+RELOOKS = 2
 #: (lateral m, along-axis m, tilt rad) a good, unhidden estimate of an assembled part this far
 #: from its booked pose contradicts the booking: the part is not where INSERT left it. The
 #: along-axis bound is loose: a camera cannot see how deep a prism sits in its socket (its
@@ -124,13 +134,17 @@ class PerceptionWorld:
 
     def __init__(self, backend, task, sensor: Sensor | None = None,
                  estimator: PoseEstimator | None = None, state: AssemblyState | None = None,
-                 max_occlusion: float = MAX_OCCLUSION, unbook_after: int | None = None):
+                 max_occlusion: float = MAX_OCCLUSION, unbook_after: int | None = None,
+                 relooks: int = RELOOKS):
         self._backend = backend
         self._task = task
         self.sensor = sensor if sensor is not None else Sensor()
         self.estimator = estimator if estimator is not None else PoseEstimator(
             {n: model_from_geometry(task.geometry(n)) for n in task.movable_parts})
         self.max_occlusion = float(max_occlusion)
+        if relooks < 0:
+            raise ValueError(f"relooks must be at least 0, got {relooks}")
+        self.relooks = int(relooks)  # more frames for a poor estimate in clear view
         #: how many good camera checks in a row must contradict an assembled part before its
         #: booking is withdrawn (None: never). Off by default: measured on the Stool with a
         #: single check, 2 of 10 trials had a seated foot "seen" 88.7 deg tilted or 64.8 mm along
@@ -224,6 +238,7 @@ class PerceptionWorld:
         self.frames += 1
         now = self._now()
         raw = {n: self.estimator.estimate(obs, n) for n in todo}
+        raw = self._look_again(obs, raw)
         if self._first is None:
             self._first = (obs, list(raw.values()))
         bodies = self._support_bodies(raw)
@@ -275,6 +290,32 @@ class PerceptionWorld:
                                       stale=not good)
             if e.poor:
                 log.warning("perception: %s is a poor estimate (%s)", n, ", ".join(e.reasons))
+
+    def _look_again(self, obs, raw: dict[str, PoseEstimate]) -> dict[str, PoseEstimate]:
+        """``raw`` with each poor estimate of a free part in clear view replaced by the most
+        confident of up to ``relooks`` more frames' (see the module docstring)."""
+        raw = dict(raw)
+
+        def again(n: str) -> bool:
+            e, last = raw[n], self._beliefs.get(n)
+            return (e.pose is not None and e.poor and set(e.reasons) - {AMBIGUOUS}
+                    and n != self.state.held
+                    and not (last is not None and last.source is PoseSource.ASSEMBLED)
+                    and self.occlusion(obs, e.pose, n) <= self.max_occlusion)
+
+        for _ in range(self.relooks):
+            todo = [n for n in raw if again(n)]
+            if not todo:
+                break
+            frame = self.sensor.capture(self._backend)
+            self.frames += 1
+            for n in todo:
+                e = self.estimator.estimate(frame, n)
+                if e.pose is not None and e.confidence > raw[n].confidence:
+                    log.info("perception: %s looked at again: confidence %.2f -> %.2f (%s)", n,
+                             raw[n].confidence, e.confidence, ", ".join(e.reasons) or "good")
+                    raw[n] = e
+        return raw
 
     def _support_bodies(self, frame: dict[str, PoseEstimate]) -> dict[str, Box]:
         """Each movable part's box as this frame estimates it (else as believed), once a

@@ -59,3 +59,60 @@ def test_a_poor_estimate_does_not_replace_a_good_one():
         assert world.estimate("leg_1").poor is False
     finally:
         scene.close()
+
+
+def _first_leg_estimate_made(reasons, fitness):
+    """An estimator patch: leg_1's first estimate comes back poor for ``reasons``, the others
+    as the camera gives them; returns the patch and the list of frames leg_1 was estimated in."""
+    from dataclasses import replace
+
+    frames = []
+
+    def patch(real):
+        def estimate(obs, n):
+            e = real(obs, n)
+            if n != "leg_1":
+                return e
+            frames.append(obs)
+            return replace(e, poor=True, reasons=reasons, fitness=fitness) if len(frames) == 1 else e
+        return estimate
+    return patch, frames
+
+
+def test_a_poor_estimate_in_clear_view_is_looked_at_again_and_the_better_frame_kept():
+    """The sensor's noise differs per frame: an upright FMB squarecircle estimated upside down in
+    the first frame (low fitness, inconsistent view, ambiguous) was right in the next."""
+    from arch_bt.reasons import Reason
+
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    scene = build_scene(task, seed=0)
+    try:
+        world = PerceptionWorld(scene.backend, task)
+        assert not world.estimate("leg_1").poor  # this view of leg_1 is a good one
+        patch, frames = _first_leg_estimate_made((Reason.LOW_FITNESS,), 0.3)
+        world.estimator.estimate = patch(world.estimator.estimate)
+        before = world.frames
+        world.refresh(["leg_1"])
+        assert len(frames) == 2 and frames[0] is not frames[1]  # a second, new frame
+        assert world.frames == before + 2
+        assert not world.estimate("leg_1").poor and world.seen("leg_1")
+    finally:
+        scene.close()
+
+
+def test_an_estimate_poor_only_for_being_ambiguous_is_not_looked_at_again():
+    """A part lying on its side with neither end face in view is always ambiguous: another frame
+    would not tell, and every refresh would pay for it."""
+    from arch_bt.reasons import Reason
+
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    scene = build_scene(task, seed=0)
+    try:
+        world = PerceptionWorld(scene.backend, task)
+        patch, frames = _first_leg_estimate_made((Reason.AMBIGUOUS,), 0.9)
+        world.estimator.estimate = patch(world.estimator.estimate)
+        before = world.frames
+        world.refresh(["leg_1"])
+        assert len(frames) == 1 and world.frames == before + 1
+    finally:
+        scene.close()
