@@ -358,9 +358,10 @@ def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trials", type=int, default=None, help="override the suite's trial count")
     p.add_argument("--seed", type=int, default=None,
                    help="override the suite's first seed (e.g. to extend a run on new seeds)")
-    p.add_argument("--only", default=None, metavar="I,J,...",
-                   help="run only these trial indices (0-based, as in trials/trial_NNNN.json), "
-                        "e.g. to replay a failed trial")
+    p.add_argument("--only", default=None, metavar="I,J-K,...",
+                   help="run only these trial indices (0-based, as in trials/trial_NNNN.json; "
+                        "J-K: J to K inclusive), e.g. to replay a failed trial or one part's "
+                        "trials")
     p.add_argument("--isolate", action="store_true",
                    help="run every trial in a fresh process, so that each record is independent "
                         "of the trials run before it and a later --only replay reproduces it "
@@ -374,10 +375,21 @@ def _parse_only(text: str | None, total: int) -> list[int] | str | None:
     """The --only trial indices, or an error message."""
     if text is None:
         return None
+    idx: list[int] = []
     try:
-        idx = [int(t) for t in text.split(",") if t.strip()]
+        for t in (t.strip() for t in text.split(",")):
+            if not t:
+                continue
+            lo, sep, hi = t.partition("-")
+            if sep and lo.strip() and hi.strip():
+                a, b = int(lo), int(hi)
+                if b < a:
+                    return f"--only: a range goes up (J-K with J <= K), got {t!r}"
+                idx.extend(range(a, b + 1))
+            else:
+                idx.append(int(t))
     except ValueError:
-        return f"--only: expected comma-separated trial indices, got {text!r}"
+        return f"--only: expected comma-separated trial indices or ranges J-K, got {text!r}"
     bad = [i for i in idx if not 0 <= i < total]
     if not idx or bad:
         return f"--only: trial indices must be in 0..{total - 1}, got {text!r}"

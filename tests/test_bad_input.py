@@ -498,8 +498,16 @@ def test_a_training_config_names_its_task_from_the_repository_root(tmp_path, mon
 
 
 @pytest.mark.parametrize("only, why", [("x", "comma-separated trial indices"),
-                                       ("0,99", "must be in 0..")])
+                                       ("0,99", "must be in 0.."), ("3-1", "a range goes up"),
+                                       ("0-99", "must be in 0..")])
 def test_run_only_with_bad_trial_indices_is_refused(tmp_path, capsys, only, why):
     err = _refusal(tmp_path, capsys, "run", REPO / "scenarios" / "smoke.yaml", "--out",
                    tmp_path / "out", "--only", only)
     assert why in err and not (tmp_path / "out").exists()
+
+
+def test_run_only_reads_indices_and_inclusive_ranges():
+    from arch_bt.cli import _parse_only
+
+    assert _parse_only("1, 4-6,9", 10) == [1, 4, 5, 6, 9]
+    assert _parse_only(None, 10) is None
