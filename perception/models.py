@@ -7,8 +7,10 @@ FMB meshes can stand in for the parametric pegs (``bench/pose_eval.py --models f
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,8 +78,45 @@ def _sample_mesh(vertices: np.ndarray, faces: np.ndarray, spacing: float,
     return pts, normals[tri]
 
 
+#: models built in this process, by the content of their geometry (see model_from_geometry)
+_MODELS: OrderedDict[tuple, ModelCloud] = OrderedDict()
+MODEL_CACHE_SIZE = 64
+
+
+def _fingerprint(geom: PartGeometry) -> str:
+    """A digest of everything a model is built from: the solids' meshes and the declared
+    symmetry (a task loaded again builds equal geometries as new objects)."""
+    h = hashlib.sha1(repr((geom.name, geom.z_symmetry_order, geom.flip_symmetric,
+                           geom.flip_axis_deg)).encode())
+    for s in geom.solids:
+        h.update(np.ascontiguousarray(s.vertices, dtype=np.float64).tobytes())
+        h.update(np.ascontiguousarray(s.faces, dtype=np.int64).tobytes())
+    return h.hexdigest()
+
+
 def model_from_geometry(geom: PartGeometry, spacing_m: float = 0.0015, seed: int = 0,
                         detect_symmetry: bool = True) -> ModelCloud:
+    """Area-uniform surface samples of ``geom``'s visual mesh, about one per ``spacing_m``^2
+    (:func:`build_model`), built once per process for each distinct geometry: every trial of a
+    suite loads its task anew, and building the nine Stool models again cost 8-11 s of each
+    trial (measured, the 2 cores shared by three processes). The model is deterministic (``seed``), so the one from the cache is the
+    one a new build would give; its arrays are read-only."""
+    key = (_fingerprint(geom), float(spacing_m), int(seed), bool(detect_symmetry))
+    model = _MODELS.get(key)
+    if model is None:
+        model = build_model(geom, spacing_m, seed, detect_symmetry)
+        for a in (model.points, model.normals, model.centre):
+            a.setflags(write=False)
+        _MODELS[key] = model
+        while len(_MODELS) > MODEL_CACHE_SIZE:
+            _MODELS.popitem(last=False)
+    else:
+        _MODELS.move_to_end(key)
+    return model
+
+
+def build_model(geom: PartGeometry, spacing_m: float = 0.0015, seed: int = 0,
+                detect_symmetry: bool = True) -> ModelCloud:
     """Area-uniform surface samples of ``geom``'s visual mesh, about one per ``spacing_m``^2.
 
     The symmetry axis goes through the samples' centroid (the part origin is the profile's
