@@ -72,9 +72,7 @@ def test_a_goal_far_outside_the_clearance_is_blocked_without_ramming():
     e = InsertEnv(replace(InsertEnvConfig().noise(0.0), clearances_mm=(1.0,), max_seconds=2.0, base="servo"))
     try:
         e.reset(seed=0)
-        e.frames = replace(e.frames, goal=e.frames.goal @ type(e.frames.goal)((0.006, 0.0, 0.0)))
-        e.controller.goal = e.frames.goal
-        e._last_obs = e._observe(e.np_random)
+        e.retarget(e.frames.goal @ type(e.frames.goal)((0.006, 0.0, 0.0)))
         peak = 0.0
         for _ in range(e.max_policy_steps):
             _, _, term, trunc, info = e.step(np.zeros(6))
@@ -106,9 +104,7 @@ def test_with_a_zero_residual_the_spiral_base_finds_a_hole_the_servo_misses():
         try:
             e.reset(seed=0)
             # the estimate is 3 mm off: twice the clearance
-            e.frames = replace(e.frames, goal=e.frames.goal @ type(e.frames.goal)((0.003, 0.0, 0.0)))
-            e.controller.goal = e.frames.goal
-            e._last_obs = e._observe(e.np_random)
+            e.retarget(e.frames.goal @ type(e.frames.goal)((0.003, 0.0, 0.0)))
             for _ in range(e.max_policy_steps):
                 _, _, term, trunc, info = e.step(np.zeros(6))
                 if term or trunc:

@@ -11,6 +11,10 @@ parked far away at set-up), part and receptacle friction, part mass, goal error,
 the grasp offset in the hand. The scene is built once per environment (one PyBullet client);
 resets restore a saved state instead of rebuilding.
 
+The control loop is INSERT's own (:class:`skills.insert.stepper.InsertionStepper`: the same
+settle and tare, jam and slip tests, observation and controller); the F/T noise is applied to
+the wrench the policy observes, around that loop.
+
 Reward (per policy step): minus the distance of the part (its tip) from the true goal, in units
 of 5 cm, as in the paper, plus three shaping terms, each justified where it is computed.
 """
@@ -34,7 +38,8 @@ from arch_bt.tasks.joints import InsertionError, cad_clearance_mm, joint_clearan
 from arch_bt.world import AssemblyState, GroundTruthWorld
 from skills.insert.controller import (ACTION_DIM, ControllerConfig, TwistController, compose_action,
                                      make_base, rotvec_to_matrix)
-from skills.insert.observation import OBS_DIM, InsertFrames, build_observation, wrench_in_goal
+from skills.insert.observation import OBS_DIM, InsertFrames
+from skills.insert.stepper import InsertionStepper, StepLimits
 
 log = logging.getLogger(__name__)
 
@@ -141,10 +146,9 @@ class InsertEnv(gym.Env):
             self.backend.close()
             raise
         self.frames: InsertFrames | None = None
-        self.controller: TwistController | None = None
+        self.stepper: InsertionStepper | None = None
         self._prev_action = np.zeros(ACTION_DIM)
         self._steps = 0
-        self._jam = 0
         self.last_info: dict = {}
 
     # ------------------------------------------------------------------ scene (once)
@@ -225,14 +229,14 @@ class InsertEnv(gym.Env):
             raise RuntimeError(f"no IK for any sampled start of {self.part!r}")
         be.reset_robot(q)
         be.spawn_in_hand(self.part, self.frames.tcp_from_part @ self._grasp_offset(rng), close_s=0.2)
-        be.step(4)
-        be.tare_wrench()
-        self.controller = TwistController(be, self.frames.goal, self.frames.tcp_from_tip, cfg.controller)
+        self.stepper = InsertionStepper(be, self.frames, cfg.controller,
+                                        StepLimits(cfg.jam_force, cfg.jam_steps), cfg.action_repeat,
+                                        observed=self._noisy)
+        for _ in self.stepper.settle():  # INSERT's own start: hold still, tare
+            be.step()
         self._base.reset()
         self._prev_action = np.zeros(ACTION_DIM)
         self._steps = 0
-        self._jam = 0
-        self._tcp_from_part0 = be.ee_pose().inverse() @ be.body_pose(self.part)
         obs = self._observe(rng)
         err = self._error()
         self.last_info = {"clearance_mm": self.clearance_mm, "remaining": err.depth,
@@ -245,23 +249,17 @@ class InsertEnv(gym.Env):
         cmd = compose_action(self._base.act(self._last_obs), a) if cfg.residual else a
         reason = ""
         peak = 0.0
-        for _ in range(cfg.action_repeat):
-            wg = wrench_in_goal(self.frames, be.wrench())
-            if not self.controller.apply(cmd, wg):
-                reason = Reason.NO_IK
+        for _ in range(cfg.action_repeat):  # INSERT's control loop (skills/insert/stepper.py)
+            reason = self.stepper.act(cmd)
+            if reason:
                 break
             be.step()
-            f = float(np.linalg.norm(be.wrench()[:3]))
-            peak = max(peak, f)
-            self._jam = self._jam + 1 if f > cfg.jam_force else 0
-            if self._jam >= cfg.jam_steps:
-                reason = Reason.JAM
+            reason = self.stepper.sense()
+            peak = max(peak, self.stepper.force)
+            if reason:
                 break
         self._steps += 1
         err = self._error()
-        slipped = self._slipped()
-        if slipped and not reason:
-            reason = Reason.SLIP
         success = err.within(self.tolerances) and not reason
         dist = float(np.linalg.norm((self.true_goal @ self.frames.tip).p -
                                     (be.body_pose(self.part) @ self.frames.tip).p))
@@ -294,22 +292,35 @@ class InsertEnv(gym.Env):
             self.backend.close()
 
     # ------------------------------------------------------------------ helpers
-    def _observe(self, rng: np.random.Generator) -> np.ndarray:
-        cfg = self.config
-        w = self.backend.wrench().copy()
+    @property
+    def controller(self) -> TwistController:
+        return self.stepper.controller
+
+    def retarget(self, goal: Pose) -> None:
+        """Insert at ``goal`` instead (a test's or a probe's goal error), from now on."""
+        self.frames = replace(self.frames, goal=goal)
+        self.stepper.frames = self.frames
+        self.controller.goal = goal
+        self._last_obs = self._observe(self.np_random)
+
+    def _noisy(self, wrench: np.ndarray) -> np.ndarray:
+        """The wrench as the policy sees it: the F/T noise of the domain randomisation."""
+        cfg, rng = self.config, self.np_random
+        w = np.array(wrench, float)
         w[:3] += rng.normal(0.0, cfg.ft_noise_force, 3)
         w[3:] += rng.normal(0.0, cfg.ft_noise_torque, 3)
-        self._last_obs = build_observation(self.backend, self.frames, w, self._prev_action)
+        return w
+
+    def _observe(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The policy's observation now (``rng``: unused, the environment's own draws the
+        noise; kept for the timing probe of bench/insert_env_speed.py)."""
+        self.stepper.read()
+        self._last_obs = self.stepper.observation(self._prev_action)
         return self._last_obs
 
     def _error(self) -> InsertionError:
         """The task's one test of "inserted" (arch_bt.tasks.joints), on the true poses."""
         return joint_error(self.task, self.part, self.backend.body_pose(self.part), self.true_goal)
-
-    def _slipped(self) -> bool:
-        now = self.backend.ee_pose().inverse() @ self.backend.body_pose(self.part)
-        dt, dr = now.distance_to(self._tcp_from_part0)
-        return dt > 0.005 or dr > np.radians(8.0)
 
     def _perturbed_goal(self, rng: np.random.Generator) -> Pose:
         cfg = self.config

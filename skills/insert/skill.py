@@ -40,8 +40,9 @@ from arch_bt.skill import SkillContext, SkillResult, SkillRun, Violation
 from arch_bt.tasks.joints import (InsertionError, joint_axis_in_part, joint_clearance, joint_error,
                                   joint_goal, nearest_symmetric_goal)
 from arch_bt.tasks.spec import Tolerances
-from skills.insert.controller import ControllerConfig, TwistController, compose_action, make_base
-from skills.insert.observation import InsertFrames, build_observation
+from skills.insert.controller import ControllerConfig, compose_action, make_base
+from skills.insert.observation import InsertFrames
+from skills.insert.stepper import InsertionStepper, StepLimits
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +191,6 @@ class InsertSkill:
         tol = success_tolerances(task.part(params.part).tolerances, ctx.world)
         frames = self._frames(ctx, params)
         strategy = self.strategy_for(task, params.part)
-        ctl = TwistController(be, frames.goal, frames.tcp_from_tip, self._controller_for(strategy))
         if hasattr(strategy, "reset"):
             strategy.reset()
         base = None
@@ -198,33 +198,27 @@ class InsertSkill:
             base = make_base(strategy.base, be.control_dt * self.action_repeat,
                              getattr(strategy, "base_params", None))
             base.reset()
-        grasp_width = be.gripper_width()
+        loop = InsertionStepper(be, frames, self._controller_for(strategy),
+                                StepLimits(params.jam_force, params.jam_steps), self.action_repeat)
         steps_max = int(round(params.timeout_s / be.control_dt))
         prev = np.zeros(6)
         cmd = np.zeros(6)
-        jam = 0
-        peak = 0.0
         try:
-            for _ in range(5):  # settle, then tare the wrist sensor with the part hanging free
-                ctl.hold()
-                yield
-            be.tare_wrench()
-            ctl.reset()
+            yield from loop.settle()  # then the wrist sensor is tared with the part hanging free
             for k in range(steps_max):
-                w = be.wrench()
-                f = float(np.linalg.norm(w[:3]))
-                peak = max(peak, f)
-                jam = jam + 1 if f > params.jam_force else 0
-                if jam >= params.jam_steps:
-                    return SkillResult.failure(Reason.JAM, f"INSERT {params.part}: {f:.0f} N for {jam} steps "
-                                               f"(limit {params.jam_force:.0f} N)", peak_force=peak, steps=k)
-                if be.gripper_width() < grasp_width - 0.004:
+                why = loop.sense()
+                peak = loop.peak_force
+                if why == Reason.JAM:
+                    return SkillResult.failure(Reason.JAM, f"INSERT {params.part}: {loop.force:.0f} N for "
+                                               f"{loop.jam_count} steps (limit {params.jam_force:.0f} N)",
+                                               peak_force=peak, steps=k)
+                if why == Reason.SLIP:
                     return SkillResult.failure(Reason.SLIP, f"INSERT {params.part}: the fingers closed from "
-                                               f"{grasp_width * 1e3:.1f} to {be.gripper_width() * 1e3:.1f} mm",
+                                               f"{loop.grasp_width * 1e3:.1f} to {be.gripper_width() * 1e3:.1f} mm",
                                                steps=k)
                 err = self._believed_error(ctx, params.part)
                 if err.within(tol):
-                    ctl.hold()
+                    loop.hold()
                     ctx.world.state.mark_done(params.part)
                     # home: from now on the part is seated in its joint (see _seated_pose),
                     # not where a camera would put it
@@ -278,21 +272,20 @@ class InsertSkill:
                                 f"{math.degrees(seen['tilt_rad']):.1f} deg tilted from its goal "
                                 "after the release", **details)
                     return SkillResult.success(f"{params.part} inserted in {k * be.control_dt:.2f} s", **details)
-                if k % self.action_repeat == 0:
-                    obs = build_observation(be, frames, w, prev)
+                if loop.policy_due():
+                    obs = loop.observation(prev)
                     a = strategy.act(obs)
                     cmd = compose_action(base.act(obs), a) if base is not None else np.clip(a, -1, 1)
                     prev = cmd
-                if not ctl.apply(cmd, np.concatenate([frames.goal.rotation.T @ w[:3],
-                                                      frames.goal.rotation.T @ w[3:]])):
+                if loop.act(cmd):
                     return SkillResult.failure(Reason.NO_IK, f"INSERT {params.part}: no IK for the next step", steps=k)
                 yield
             err = self._believed_error(ctx, params.part)
             return SkillResult.failure(Reason.TIMEOUT, f"INSERT {params.part}: not home after {params.timeout_s:.1f} s "
                                        f"({err.depth * 1e3:.1f} mm short, {err.lateral * 1e3:.1f} mm off)",
-                                       peak_force=peak, remaining=err.depth, lateral=err.lateral)
+                                       peak_force=loop.peak_force, remaining=err.depth, lateral=err.lateral)
         finally:
-            ctl.hold()
+            loop.hold()
 
     def _release(self, ctx: SkillContext, params: InsertParams):
         """Open the hand and retreat; returns False, without retreating, when the fingers do
