@@ -50,7 +50,8 @@ RELEASE_BACK_OFF = 0.002  # m along -approach between attempts
 #: m: a descent stopped by its guard farther than this above the place pose met something else
 EARLY_CONTACT = 0.015
 #: N: a change of the wrist load between before the planned move and the approach pose beyond
-#: this is a contact (the payload is the same; settled arm, filtered sensor: < 2 N measured)
+#: this is a contact (the payload is the same, in world axes; the held squarecircle that struck
+#: the FMB fixture on its way, 3041, pressed on it with 60 N)
 APPROACH_CONTACT = 15.0
 SETTLE_STEPS = 10  # control steps at the approach pose before the sensor is read and tared
 
@@ -233,14 +234,11 @@ class Place:
                 return (yield from self._abort(ctx, params, f"unexpected contact at the approach "
                                                             f"pose: {load:.0f} N"))
             be.tare_wrench()
-            guard = ForceGuard(threshold=6.0)
+            guard, m = ForceGuard(threshold=6.0), None
             if any(params.approach_offset):  # slant in to just above the target, then down
                 m = yield from linear(be, _raised(tcp, params.clearance), speed=params.speed,
                                       guard=guard)
-                if m.outcome is MoveOutcome.REACHED:
-                    m = yield from linear(be, _raised(tcp, -params.press), speed=params.speed,
-                                          guard=guard)
-            else:
+            if m is None or m.outcome is MoveOutcome.REACHED:
                 m = yield from linear(be, _raised(tcp, -params.press), speed=params.speed,
                                       guard=guard)
             if m.outcome is MoveOutcome.NO_IK:
