@@ -51,7 +51,7 @@ def score_run(run: Path) -> dict:
             checks, truth = snap.get("checks"), snap.get("parts")
             if not checks or not truth:
                 continue
-            world = GroundTruthWorld(RecordedPoses(truth))
+            world = GroundTruthWorld(RecordedPoses(truth, task))
             for part, c in checks.items():
                 key = tuple(sorted(c.items()))
                 if last.get(part) == key:

@@ -37,7 +37,7 @@ def rescore(run: Path, task_file: Path | None = None) -> dict:
         if trace.result is None or trace.result.get("status") != "success":
             continue  # the robot did not finish: the scorer's verdict is not the question
         snaps = [s for s in trace.of_type("snapshot") if s.get("parts")]
-        truly = truly_assembled(task, RecordedPoses(snaps[-1]["parts"]))
+        truly = truly_assembled(task, RecordedPoses(snaps[-1]["parts"], task))
         if truly == set(task.movable_parts):
             rec["success"] = True
             rec["extra"]["rescored"] = {"was": "not_assembled", "truly_assembled": sorted(truly)}

@@ -39,7 +39,7 @@ def beam():
 
 
 def _assembled(task) -> dict[str, Pose]:
-    return {n: task.world_pose(n) for n in task.movable_parts}
+    return {n: task.world_pose(n) for n in (*task.fixed_parts, *task.movable_parts)}
 
 
 def _offset(depth: float, lateral: float, tilt_deg: float, yaw_deg: float) -> Pose:
@@ -52,7 +52,8 @@ def _verdicts(task, poses: dict[str, Pose], part: str) -> dict[str, bool]:
     ctx = SimpleNamespace(task=task, world=world)
     tol = task.part(part).tolerances
     condition, _ = default_conditions().get("inserted").check(ctx, {"part": part})
-    recorded = RecordedPoses({n: [*p.p, *p.orientation] for n, p in poses.items()})
+    recorded = RecordedPoses({n: [*p.p, *p.orientation] for n, p in poses.items()
+                              if n in task.movable_parts}, task)
     return {
         "INSERT": InsertSkill._believed_error(ctx, part).within(tol),
         "condition (and the oracle)": condition,
@@ -109,3 +110,13 @@ def test_the_goal_inserted_at_is_the_symmetry_equivalent_nearest_the_parts_yaw()
     chosen = nearest_symmetric_goal(fmb, "hexagon", goal, held)
     assert math.degrees(yaw_in_goal(fmb, "hexagon", chosen, held)) == pytest.approx(-10.0, abs=1e-6)
     assert np.allclose(chosen.p, goal.p, atol=1e-9)  # turned about the axis, not moved
+
+
+def test_a_fixed_receptacle_is_read_from_the_world_so_a_bad_estimate_of_it_moves_the_goal(beam):
+    """The fault injection's ``insert_fail`` shifts the base's estimate: INSERT must aim at the
+    goal that estimate carries (the world models otherwise put a fixed part where the task does)."""
+    poses = _assembled(beam)
+    nominal = joint_goal(beam, _Poses(poses), "leg_1")
+    assert nominal.distance_to(beam.goal_pose("leg_1"))[0] < 1e-9
+    poses["base"] = Pose((0.004, 0.0, 0.0)) @ poses["base"]
+    assert np.linalg.norm(joint_goal(beam, _Poses(poses), "leg_1").p - nominal.p) == pytest.approx(0.004)

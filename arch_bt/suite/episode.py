@@ -223,12 +223,16 @@ def write_start_image(world: Any, path: Path) -> None:
 
 class RecordedPoses:
     """The true poses of a trace's snapshot (``parts``: name -> [x, y, z, qx, qy, qz, qw]), read
-    as a backend's (``body_pose``), so that a trace can be scored after the run."""
+    as a backend's (``body_pose``), so that a trace can be scored after the run. A snapshot
+    records the movable parts; the task's fixed parts are where the task file puts them (fixed
+    bodies do not move)."""
 
-    def __init__(self, poses: dict[str, list[float]]):
-        self._poses = poses
+    def __init__(self, poses: dict[str, list[float]], task: Any):
+        self._poses, self._task = poses, task
 
     def body_pose(self, name: str) -> Pose:
+        if name not in self._poses and name in self._task.fixed_parts:
+            return self._task.fixed_pose(name)
         p = self._poses[name]
         return Pose(tuple(p[:3]), tuple(p[3:7]))
 

@@ -103,14 +103,16 @@ def joint_goal(task: TaskSpec, world: PosedWorld, part: str) -> Pose:
     A receptacle that is the same object upside down (a leg: ``flip``) carries the goal in
     whichever of its two frames is nearer its nominal one: a leg inserted end for end has its
     frame turned over, and the goal carried by that frame was 70 mm off and upside down (measured:
-    feet seated exactly on such legs were scored "not assembled" on the Beam)."""
+    feet seated exactly on such legs were scored "not assembled" on the Beam).
+
+    A fixed receptacle (the board, a base) is read from ``world`` too: the world models put it
+    where the task file does, and the fault injection's bad estimate of it (``insert_fail``)
+    must reach INSERT's goal."""
     recep = task.part(part).goal.receptacle
-    if task.part(recep).fixed:
-        return task.goal_pose(part)
     recep_nominal = task.world_pose(recep)
     recep_actual = world.part_pose(recep)
     flip = task.geometry(recep).flip
-    if flip is not None:
+    if flip is not None and not task.part(recep).fixed:
         turned = recep_actual @ flip
         if _tilt(turned, recep_nominal) < _tilt(recep_actual, recep_nominal):
             recep_actual = turned
