@@ -28,7 +28,7 @@ Postcondition: the peg is held with its z axis within ``upright_tol_deg`` of ver
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -111,7 +111,7 @@ class Reorient:
         flips = (False, True) if geom.flip_symmetric else (False,)
         return [self.stand_pose(ctx, params, tcp_from_part, t, f) for f in flips for t in turns]
 
-    def place_params(self, ctx, params, stand: Pose) -> Place.Params:
+    def place_params(self, ctx, params, stand: Pose | None) -> Place.Params:
         """PLACE's parameters for standing the part at ``stand``: the approach moved away from
         the wall by the held part's pose uncertainty (lateral, and its tilt over the part's
         reach from its frame)."""
@@ -129,9 +129,10 @@ class Reorient:
         none."""
         mo = ctx.motion
         why = "no stand pose"
+        template = self.place_params(ctx, params, None)  # the same approach for every stand pose
         for stand in self.stand_poses(ctx, params, tcp_from_part):
             target = stand @ tcp_from_part.inverse()
-            pp = self.place_params(ctx, params, stand)
+            pp = replace(template, pose=stand)
             for up in (Place.approach_pose(target, pp),
                        Pose(tuple((target.p + [0.0, 0.0, pp.clearance]).tolist()), target.orientation)):
                 ans = mo.ik(ctx.backend, up)
