@@ -99,10 +99,12 @@ def test_failure_links_and_decision_markers_move_the_scrubber(browser, trace_fil
     # it failed at this tick (and the arbiter restarted it in the same tick): marked as such
     assert failed.get_attribute("data-failed-now") == "1"
     assert failed.get_attribute("data-status") == expected_status(trace, fail["node"], fail["t"])
-    marks = css(browser, "#gantt .dmark")
     last = trace.of_type("decision")[-1]
-    browser.execute_script("arguments[0].dispatchEvent(new MouseEvent('click', {bubbles: true}))",
-                           marks[-1])
+    # the timeline redraws itself after a resize (debounced), so the marker is looked up and
+    # clicked in one step: a handle held across steps may belong to a replaced drawing
+    browser.execute_script("const marks = document.querySelectorAll('#gantt .dmark');"
+                           "marks[marks.length - 1].dispatchEvent("
+                           "new MouseEvent('click', {bubbles: true}))")
     assert float(browser.execute_script("return archViewer.time()")) == pytest.approx(last["t"])
     # the keyboard steps from event to event
     browser.execute_script("archViewer.setTime(0)")
