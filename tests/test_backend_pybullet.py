@@ -165,3 +165,26 @@ def test_an_applied_force_pushes_a_resting_part_through_the_physics(backend):
     backend.step(60)
     moved = backend.body_pose("peg").p - before
     assert moved[1] > 0.005 and abs(moved[0]) < moved[1]
+
+
+def test_a_density_change_scales_mass_and_inertia_together(backend):
+    backend.add_part("peg", box_part([0.015, 0.015, 0.05]), Pose((0.5, -0.3, 0.0501)), friction=0.8)
+    before = backend.body_dynamics("peg")
+    assert before.mass > 0 and before.friction == pytest.approx(0.8)
+    backend.set_body_dynamics("peg", friction=0.3, mass_scale=2.0)
+    after = backend.body_dynamics("peg")
+    assert after.mass == pytest.approx(2.0 * before.mass)
+    assert np.allclose(after.inertia, 2.0 * np.asarray(before.inertia))
+    assert after.friction == pytest.approx(0.3)
+
+
+def test_a_fixed_body_has_no_mass_to_scale_and_bad_dynamics_are_refused(backend):
+    backend.add_part("post", box_part([0.02, 0.02, 0.05]), Pose((0.5, 0.2, 0.05)), fixed=True)
+    backend.set_body_dynamics("post", friction=0.5)  # friction is fine
+    with pytest.raises(BackendError, match="'post' is fixed"):
+        backend.set_body_dynamics("post", mass_scale=1.5)
+    backend.add_part("peg", box_part([0.015, 0.015, 0.05]), Pose((0.5, -0.3, 0.0501)))
+    with pytest.raises(BackendError, match="mass_scale must be > 0"):
+        backend.set_body_dynamics("peg", mass_scale=0.0)
+    with pytest.raises(BackendError, match="friction must be >= 0"):
+        backend.set_body_dynamics("peg", friction=-0.1)

@@ -53,6 +53,19 @@ def test_the_part_starts_held_by_friction_above_the_opening(env):
     assert not env.last_info["success"]
 
 
+def test_the_randomised_mass_stays_within_its_range_over_many_episodes(env):
+    """The dynamics are re-drawn each episode relative to the part as built (a restored state
+    keeps the last episode's): the scale never compounds."""
+    lo, hi = env.config.mass_scale_range
+    m0 = env._mass0
+    for s in range(12):
+        env.reset(seed=100 + s)
+        m = env.backend.body_dynamics(env.part).mass
+        assert lo * m0 - 1e-9 <= m <= hi * m0 + 1e-9
+        assert env.config.friction_range[0] <= env.backend.body_dynamics(env.part).friction \
+            <= env.config.friction_range[1]
+
+
 def test_with_an_exact_goal_and_a_loose_hole_the_nominal_servo_alone_inserts():
     e = InsertEnv(replace(InsertEnvConfig().noise(0.0), clearances_mm=(2.0,), grasp_offset_m=0.0,
                           grasp_tilt_deg=0.0, base="servo"))

@@ -56,6 +56,13 @@ class _Body:
     fixed: bool
 
 
+@dataclass(frozen=True)
+class BodyDynamics:
+    mass: float  # kg; 0 for a fixed body
+    inertia: tuple[float, float, float]  # kg m^2, principal, in the inertial frame
+    friction: float  # lateral (Coulomb) coefficient
+
+
 def _resolve_urdf(spec: str, base_dir: Path | None) -> str:
     if spec.startswith(_PYBULLET_DATA):
         return os.path.join(pybullet_data.getDataPath(), spec[len(_PYBULLET_DATA):])
@@ -533,6 +540,35 @@ class PyBulletBackend:
     def body_velocity(self, name: str) -> np.ndarray:
         lin, ang = p.getBaseVelocity(self._body(name).uid, physicsClientId=self._cid)
         return np.array([*lin, *ang])
+
+    def body_dynamics(self, name: str) -> BodyDynamics:
+        """A body's mass (kg; 0 for a fixed body), principal inertia (kg m^2) and lateral
+        friction coefficient, as the physics uses them."""
+        info = p.getDynamicsInfo(self._body(name).uid, -1, physicsClientId=self._cid)
+        return BodyDynamics(float(info[0]), tuple(float(v) for v in info[2]), float(info[1]))
+
+    def set_body_dynamics(self, name: str, *, friction: float | None = None,
+                          mass_scale: float | None = None) -> None:
+        """Scene set-up only (domain randomisation before an episode): set the lateral friction,
+        and scale a movable body's mass and inertia together (its density: the mass alone would
+        leave the inertia of the old mass)."""
+        b = self._body(name)
+        kw: dict = {}
+        if friction is not None:
+            if not friction >= 0.0:
+                raise BackendError(f"body {name!r}: friction must be >= 0, got {friction}")
+            kw["lateralFriction"] = float(friction)
+        if mass_scale is not None:
+            if b.fixed:
+                raise BackendError(f"body {name!r} is fixed: it has no mass to scale")
+            if not mass_scale > 0.0:
+                raise BackendError(f"body {name!r}: mass_scale must be > 0, got {mass_scale}")
+            d = self.body_dynamics(name)
+            kw["mass"] = d.mass * mass_scale
+            kw["localInertiaDiagonal"] = [v * mass_scale for v in d.inertia]
+        if kw:
+            self._wake(b.uid)
+            p.changeDynamics(b.uid, -1, physicsClientId=self._cid, **kw)
 
     def reset_body_pose(self, name: str, pose: Pose) -> None:
         """Place a body instantaneously (scene set-up only, never during an evaluation)."""

@@ -27,7 +27,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import pybullet as p
 
 from arch_bt.backends.pybullet import PyBulletBackend
 from arch_bt.cad.registry import build_part
@@ -189,8 +188,7 @@ class InsertEnv(gym.Env):
         spec = t.part(self.part)
         self._park_part = Pose((0.2, -0.55, 0.6))
         be.add_part(self.part, part_geom, self._park_part, density=spec.density, friction=spec.friction)
-        uid = be.body_uid(self.part)
-        self._mass0 = p.getDynamicsInfo(uid, -1, physicsClientId=be.client_id)[0]
+        self._mass0 = be.body_dynamics(self.part).mass
         # a start configuration near the receptacle to seed IK
         frames = InsertFrames.for_part(self.true_goal, self.geometry, spec.goal.depth)
         tcp = frames.tcp_for_part_pose(self.true_goal @ Pose((0, 0, spec.goal.depth + 0.01)))
@@ -342,14 +340,15 @@ class InsertEnv(gym.Env):
         return Pose((0.0, float(dy), float(dz)), tuple(rpy_to_quat(tilt, 0.0, 0.0).tolist()))
 
     def _randomize_dynamics(self, rng: np.random.Generator) -> None:
+        """The part's friction and density (mass and inertia scaled together, relative to the
+        part as built: a restored state keeps the last episode's dynamics, so the scale is taken
+        from the current mass and does not compound), and the receptacle's friction."""
         cfg, be = self.config, self.backend
-        cid = be.client_id
-        mu = float(rng.uniform(*cfg.friction_range))
-        mass = self._mass0 * float(rng.uniform(*cfg.mass_scale_range))
-        p.changeDynamics(be.body_uid(self.part), -1, lateralFriction=mu, mass=mass, physicsClientId=cid)
-        p.changeDynamics(be.body_uid(self._active), -1, lateralFriction=float(rng.uniform(*cfg.friction_range)),
-                         physicsClientId=cid)
-
+        mu = float(rng.uniform(*cfg.friction_range))  # the draws in their historical order
+        scale = float(rng.uniform(*cfg.mass_scale_range))
+        be.set_body_dynamics(self.part, friction=mu,
+                             mass_scale=self._mass0 * scale / be.body_dynamics(self.part).mass)
+        be.set_body_dynamics(self._active, friction=float(rng.uniform(*cfg.friction_range)))
 
 class EnvWorld(GroundTruthWorld):
     """Ground-truth world model of an :class:`InsertEnv` episode (for running the INSERT skill
