@@ -6,8 +6,10 @@
 Each (suite, workers) pair runs in a fresh output folder; the JSON records the wall time of the
 whole suite, the mean per-trial sim/wall ratio, SR and SPL, the share of control steps run at
 the coarse free-motion physics step (arch_bt/backends/stepping.py), whether the runs with more
-workers decided every trial as the first did (record by record, wall times aside), and the
-machine.
+workers decided every trial as the first did (record by record, wall times aside), the
+machine, and where the CPU time went (``_phases``: the physics at the contact and the
+free-motion step, the backend's own overhead, the rest) with the physics floor: the sim/CPU a
+worker would reach if nothing but the physics cost anything.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from arch_bt.suite.episode import check_suite, run_trial, suite_parts
 from arch_bt.suite.report import build_report
 from arch_bt.suite.runner import machine_info, record_to_json, run_suite
 from arch_bt.suite.spec import load_suite
+from arch_bt.tasks import load_task
 
 log = logging.getLogger("bench.suite_speed")
 
@@ -63,7 +66,7 @@ def main() -> None:
                    "sim_over_wall_per_worker": s["real_time_factor"],
                    "sim_over_wall_suite": sum(r.sim_s for r in recs) / wall,
                    "sr": s["sr"], "spl": s["spl"], "errors": s["errors"],
-                   "coarse_step_share": _coarse_share(recs)}
+                   "coarse_step_share": _coarse_share(recs), **_phases(recs, suite)}
             if first is None:
                 first = (w, recs)
             else:
@@ -82,6 +85,8 @@ def _decided(rec) -> dict:
     d = record_to_json(rec)
     for k in ("wall_s", "trace", "fingerprint"):
         d.pop(k, None)
+    for k in ("cpu_s", "step_cpu_s"):
+        (d.get("extra") or {}).pop(k, None)
     return d
 
 
@@ -96,6 +101,41 @@ def _coarse_share(recs) -> float | None:
     coarse = sum(s.get("coarse", 0) for s in steps)
     total = coarse + sum(s.get("fine", 0) for s in steps)
     return coarse / total if total else None
+
+
+def _phases(recs, suite) -> dict:
+    """Where the CPU time went, summed over the trials (CPU seconds of each worker process, so
+    that a machine whose cores are shared still gives the costs): the physics at the fine
+    (contact) and the coarse (free-motion) step, the rest of the backend's step (resting parts,
+    the step choice, commands), and everything else (planning, IK, perception, the policy, the
+    tree, set-up). Each physics kind's sim/CPU is its simulated time over its CPU time;
+    ``physics_floor_sim_over_cpu`` is what a worker would reach if everything but the physics
+    cost nothing: the ceiling of any change that keeps the physics as it is. On an idle machine
+    with a core per worker, CPU seconds are a worker's wall seconds."""
+    cpu = [(r.extra or {}).get("cpu_s") for r in recs]
+    split = [(r.extra or {}).get("step_cpu_s") for r in recs]
+    if not recs or any(c is None for c in cpu) or any(w is None for w in split):
+        return {}
+    dt = load_task(suite.task).workcell.physics.control_dt
+    steps = [(r.extra or {}).get("physics_steps") or {} for r in recs]
+    sim_fine = dt * sum(s.get("fine", 0) for s in steps)
+    sim_coarse = dt * sum(s.get("coarse", 0) for s in steps)
+    fine = sum(w["physics_fine_s"] for w in split)
+    coarse = sum(w["physics_coarse_s"] for w in split)
+    over = sum(w["step_overhead_s"] for w in split)
+    total = sum(cpu)
+    phys = fine + coarse
+    rest = total - phys - over
+    return {"cpu_s_total": total,
+            "sim_over_cpu": sum(r.sim_s for r in recs) / total if total else None,
+            "cpu_split_s": {"physics_fine": fine, "physics_coarse": coarse,
+                            "step_overhead": over, "rest": rest},
+            "cpu_share": {k: v / total for k, v in (("physics_fine", fine),
+                                                    ("physics_coarse", coarse),
+                                                    ("step_overhead", over), ("rest", rest))},
+            "sim_over_physics_cpu": {"fine": sim_fine / fine if fine else None,
+                                     "coarse": sim_coarse / coarse if coarse else None},
+            "physics_floor_sim_over_cpu": (sim_fine + sim_coarse) / phys if phys else None}
 
 
 def write(path: Path, rows: list[dict]) -> None:

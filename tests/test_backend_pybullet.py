@@ -188,3 +188,13 @@ def test_a_fixed_body_has_no_mass_to_scale_and_bad_dynamics_are_refused(backend)
         backend.set_body_dynamics("peg", mass_scale=0.0)
     with pytest.raises(BackendError, match="friction must be >= 0"):
         backend.set_body_dynamics("peg", friction=-0.1)
+
+
+def test_the_cpu_time_of_the_steps_is_accounted_by_kind(backend):
+    before = backend.step_cpu
+    backend.step(20)
+    after = backend.step_cpu
+    assert after.physics_s > before.physics_s and after.step_overhead_s > before.step_overhead_s
+    # a copy: what the caller holds does not move on with the backend
+    backend.step(1)
+    assert backend.step_cpu.physics_s > after.physics_s

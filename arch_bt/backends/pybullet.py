@@ -22,6 +22,8 @@ import logging
 import os
 import shutil
 import tempfile
+import time
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,6 +65,21 @@ class BodyDynamics:
     friction: float  # lateral (Coulomb) coefficient
 
 
+@dataclass
+class StepCpu:
+    """Where :meth:`PyBulletBackend.step` spends its time, in CPU seconds of this process
+    (``time.process_time``: on a machine whose cores are shared it still says what the step
+    costs; on an idle one it is the wall time of a worker)."""
+
+    physics_fine_s: float = 0.0  # stepSimulation (and the wrench read) at the validated step
+    physics_coarse_s: float = 0.0  # the same at the free-motion step
+    step_overhead_s: float = 0.0  # resting parts, the choice of step, commands, stale contacts
+
+    @property
+    def physics_s(self) -> float:
+        return self.physics_fine_s + self.physics_coarse_s
+
+
 def _resolve_urdf(spec: str, base_dir: Path | None) -> str:
     if spec.startswith(_PYBULLET_DATA):
         return os.path.join(pybullet_data.getDataPath(), spec[len(_PYBULLET_DATA):])
@@ -93,6 +110,7 @@ class PyBulletBackend:
         self._bodies: dict[str, _Body] = {}
         self._names_by_uid: dict[int, str] = {}
         self._steps = 0
+        self._cpu = StepCpu()
         self._forces: list[list] = []  # [uid, force, remaining substeps]
         ph = workcell.physics
         p.setGravity(0, 0, ph.gravity, physicsClientId=self._cid)
@@ -257,17 +275,20 @@ class PyBulletBackend:
         return self._steps
 
     def step(self, n: int = 1) -> None:
-        rest = self._resting
+        rest, cpu, clock = self._resting, self._cpu, time.process_time
         for _ in range(n):
+            t0 = clock()
             if rest is not None:
                 rest.before_step()
             sub = self._choose_substeps()
             self._apply_commands()
             acc = np.zeros(6)
+            t1 = clock()
             for _ in range(sub):
                 self._apply_external_forces()
                 p.stepSimulation(physicsClientId=self._cid)
                 acc += self._raw_wrench()
+            t2 = clock()
             a = self.workcell.ft_sensor.filter_alpha
             self._wrench_filtered = (1 - a) * self._wrench_filtered + a * (acc / sub)
             self._steps += 1
@@ -275,6 +296,11 @@ class PyBulletBackend:
                 self._contacts.check()  # opening: no stale finger contact may hold them
             if rest is not None:
                 rest.after_step()
+            if sub == self.workcell.physics.substeps:
+                cpu.physics_fine_s += t2 - t1
+            else:
+                cpu.physics_coarse_s += t2 - t1
+            cpu.step_overhead_s += (t1 - t0) + (clock() - t2)
 
     def _choose_substeps(self) -> int:
         """The fine substeps, or the coarse ones in free motion (arch_bt/backends/stepping.py;
@@ -300,6 +326,12 @@ class PyBulletBackend:
         if self._stepping is None:
             return {"coarse": 0, "fine": self._steps}
         return {"coarse": self._stepping.stats.coarse, "fine": self._stepping.stats.fine}
+
+    @property
+    def step_cpu(self) -> StepCpu:
+        """CPU seconds spent in :meth:`step` so far, by kind (a copy; measured, so not part
+        of what a trial decided)."""
+        return dataclasses.replace(self._cpu)
 
     def _wake(self, uid: int) -> None:
         if self._resting is not None:

@@ -105,7 +105,7 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
     from arch_bt.world import GroundTruthWorld
     from skills.motion import MotionServices
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     seed = suite.trial_seed(i)
     rng = np.random.default_rng(seed)
     task = load_task(suite.task)
@@ -200,6 +200,11 @@ def run_trial(suite: SuiteSpec, i: int, out: Path) -> TrialRecord:
                    # control steps at the coarse (free motion) and the fine physics step,
                    # the scene's settling at set-up included
                    "physics_steps": dict(getattr(be, "stepping_stats", {})),
+                   # CPU seconds of the trial and of the backend's steps, by kind (measured,
+                   # not decided: bench/suite_speed.py leaves them out when it compares records)
+                   "cpu_s": time.process_time() - cpu0,
+                   **({"step_cpu_s": dataclasses.asdict(be.step_cpu)}
+                      if hasattr(be, "step_cpu") else {}),
                    # finger contacts Bullet held stale and the backend discarded
                    "stale_contacts_dropped": int(getattr(be, "stale_contacts_dropped", 0)),
                    **extra_demo},
