@@ -34,7 +34,7 @@ from arch_bt.skill import SkillResult, SkillRun, Violation
 from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order, symmetric_goals, yaw_in_goal
 from skills.cartesian import linear
 from skills.insert.skill import InsertParams, InsertSkill, estimated_goal, pre_insert_tcp
-from skills.kinematics import CLEAR_OF_LIMITS
+from arch_bt.kinematics import CLEAR_OF_LIMITS
 from skills.motion import missing_services, plan_and_execute, services_of
 
 #: tip height above the opening at the pre-insert pose, where the insertion starts (m)

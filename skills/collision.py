@@ -1,7 +1,7 @@
 """The FCL collision world the model-based primitives check their motions in.
 
 Two groups of FCL objects: the *robot* (one convex hull per URDF collision mesh, posed by the
-numpy FK of :mod:`skills.kinematics`, plus the part held in the gripper, attached to the TCP) and
+numpy FK of :mod:`arch_bt.kinematics`, plus the part held in the gripper, attached to the TCP) and
 the *environment* (the table, fixed receptacles and the fixture, every movable part by its convex
 collision pieces). Environment poses are set by the caller from the world model
 (:meth:`CollisionWorld.set_body_pose`; :class:`skills.motion.MotionServices` does it before each
@@ -34,7 +34,7 @@ from scipy.spatial import ConvexHull
 from arch_bt.errors import ArchError
 from arch_bt.geometry import Pose
 from arch_bt.workcell import TableConfig
-from skills.kinematics import RobotModel
+from arch_bt.kinematics import RobotModel
 
 log = logging.getLogger(__name__)
 

@@ -33,7 +33,7 @@ from arch_bt.geometry import Pose, matrix_to_quat
 from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from skills.cartesian import ForceGuard, MoveOutcome
-from skills.kinematics import CLEAR_OF_LIMITS
+from arch_bt.kinematics import CLEAR_OF_LIMITS
 from skills.look import look_again
 from skills.motion import hold_position, linear, missing_services, plan_and_execute, services_of, wait
 

@@ -36,7 +36,7 @@ from arch_bt.skill import SkillResult, Violation
 from arch_bt.tasks import TaskSpec
 from skills.cartesian import ForceGuard, MoveOutcome, MoveResult, hold_position, linear
 from skills.collision import CollisionWorld
-from skills.kinematics import RobotModel
+from arch_bt.kinematics import RobotModel
 from skills.planning import JointPlanner, PlannerConfig, PlanStatus, densify
 from skills.timing import TimingError, TrackingMonitor, Trajectory, time_optimal
 

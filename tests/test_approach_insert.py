@@ -16,7 +16,7 @@ from arch_bt.tasks import load_task
 from arch_bt.tasks.restrict import restrict_task
 from arch_bt.world import GroundTruthWorld
 from skills.approach_insert import TRANSFER_ABOVE, ApproachAndInsert
-from skills.kinematics import CLEAR_OF_LIMITS
+from arch_bt.kinematics import CLEAR_OF_LIMITS
 from skills.insert.scripted import ScriptedInsert
 from skills.insert.skill import InsertSkill
 from skills.motion import MotionContext, MotionServices

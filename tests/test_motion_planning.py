@@ -44,7 +44,7 @@ def _blocked_pairs(mo, n, seed=0):
 
 
 def test_numpy_kinematics_matches_the_backend(backend):
-    from skills.kinematics import RobotModel
+    from arch_bt.kinematics import RobotModel
 
     model = RobotModel(backend.workcell)
     rng = np.random.default_rng(1)

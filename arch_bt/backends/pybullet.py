@@ -37,6 +37,7 @@ from arch_bt.backends.resting import RestingParts
 from arch_bt.backends.stepping import AdaptiveSubsteps
 from arch_bt.errors import BackendError
 from arch_bt.geometry import Pose
+from arch_bt.kinematics import ArmChain, KinematicsError
 from arch_bt.workcell import WorkcellConfig
 
 log = logging.getLogger(__name__)
@@ -93,6 +94,14 @@ def _resolve_urdf(spec: str, base_dir: Path | None) -> str:
 
 #: m: fingers commanded this much wider than they are count as opening (stale contacts checked)
 OPENING_SLACK = 0.001
+
+#: (m, rad) a target this close to the seed's TCP is solved on the numpy chain (a servo step
+#: moves the TCP about a millimetre; planning's IK queries start far away)
+NEWTON_REACH = (0.01, 0.1)
+#: (m, rad) the numpy IK's precision: what PyBullet's damped IK reaches with 100 iterations
+NEWTON_TOL = (1e-7, 1e-6)
+#: Newton steps at most (two from a servo step's seed, measured)
+NEWTON_STEPS = 4
 
 #: PyBullet's default motor position gain (POSITION_CONTROL), at the fine physics step
 POSITION_GAIN = 0.1
@@ -155,6 +164,10 @@ class PyBulletBackend:
                          physicsClientId=self._cid)
         self.robot_uid = uid
         self._register("robot", uid, Pose(), fixed=True)
+        try:  # the same URDF and base as here, in numpy: the servo loops' IK (solve_ik)
+            self._chain = ArmChain(self.workcell)
+        except KinematicsError as e:
+            raise BackendError(f"{self.workcell.file}: {e}") from None
         by_name: dict[str, int] = {}
         link_by_name: dict[str, int] = {}
         for j in range(p.getNumJoints(uid, physicsClientId=self._cid)):
@@ -482,6 +495,27 @@ class PyBulletBackend:
 
     def _solve_ik_from(self, pose: Pose, seed: np.ndarray | None, tol_pos: float, tol_rot: float,
                        iterations: int) -> np.ndarray | None:
+        q = self._newton_ik(pose, seed, tol_pos, tol_rot)
+        if q is not None:
+            return q
+        return self._pybullet_ik(pose, seed, tol_pos, tol_rot, iterations)
+
+    def _newton_ik(self, pose: Pose, seed: np.ndarray | None, tol_pos: float,
+                   tol_rot: float) -> np.ndarray | None:
+        """A target within :data:`NEWTON_REACH` of the seed's TCP (every servo step): damped
+        Newton steps on the numpy chain, to the precision PyBullet's IK reaches (1e-7 m), the
+        simulated state untouched; None where that does not give an answer within the
+        tolerances and the joint limits (PyBullet's IK is tried then)."""
+        q0 = np.asarray(self.joint_positions() if seed is None else seed, float)
+        q, dp, dr = self._chain.newton_ik(pose, q0, tol_pos=NEWTON_TOL[0], tol_rot=NEWTON_TOL[1],
+                                          iterations=NEWTON_STEPS, reach=NEWTON_REACH)
+        lo, hi = self._chain.lower, self._chain.upper
+        if dp < tol_pos and dr < tol_rot and np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6):
+            return np.clip(q, lo, hi)
+        return None
+
+    def _pybullet_ik(self, pose: Pose, seed: np.ndarray | None, tol_pos: float, tol_rot: float,
+                     iterations: int) -> np.ndarray | None:
         r = self.workcell.robot
         saved = [(s[0], s[1]) for s in p.getJointStates(self.robot_uid, self._arm, physicsClientId=self._cid)]
         q = np.array(self.joint_positions() if seed is None else seed, dtype=float)
