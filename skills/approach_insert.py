@@ -35,6 +35,7 @@ from arch_bt.tasks.joints import joint_axis_in_part, joint_symmetry_order, symme
 from skills.cartesian import linear
 from skills.insert.skill import InsertParams, InsertSkill, estimated_goal, pre_insert_tcp
 from arch_bt.kinematics import CLEAR_OF_LIMITS
+from skills.grasp import lost_grip
 from skills.motion import missing_services, plan_and_execute, services_of
 
 #: tip height above the opening at the pre-insert pose, where the insertion starts (m)
@@ -47,7 +48,6 @@ RETREAT_CLEARANCE = 0.02
 RETREAT_SPEED = 0.03  # m/s
 NEAR_AXIS = 0.01  # m: a TCP this close to the pre-insert axis, below it, is still at the hole
 ALIGN_TRIES = 2  # straight-line corrections onto the pre-insert pose after the transfer
-LOST_GRIP_WIDTH = 0.003  # m: fingers closer than this (or half the part's width) hold nothing
 #: (deg) the most the hand's approach axis may be off the insertion direction: a part held from
 #: the side hardly goes in (the palm meets the receptacle before the part is home: on the FMB,
 #: 10 of the learned arbiter's 154 side-grasp attempts went home, the others timed out 16-29 mm
@@ -112,13 +112,9 @@ class ApproachAndInsert:
         tcp_from_part = ctx.backend.ee_pose().inverse() @ ctx.world.part_pose(params.part)
         return self._pre_insert_for(ctx, params, goal, tcp_from_part, height)
 
-    def _lost_grip(self, ctx: Any, params: InsertParams) -> bool:
-        """The part is booked as held but the fingers have closed past it: it slipped out.
-        The gripper's own width is the sensor a real robot has for this."""
-        if ctx.world.state.held != params.part:
-            return False
-        width = ctx.task.geometry(params.part).grasp_width or 0.0
-        return ctx.backend.gripper_width() < max(LOST_GRIP_WIDTH, 0.5 * width)
+    @staticmethod
+    def _lost_grip(ctx: Any, params: InsertParams) -> bool:
+        return lost_grip(ctx, params.part)
 
     def preconditions(self, ctx: Any, params: InsertParams) -> list[Violation]:
         """The insertion's own conditions, except being at the pre-insert pose (the transfer

@@ -38,6 +38,20 @@ from skills.look import look_again
 from skills.motion import hold_position, linear, missing_services, plan_and_execute, services_of, wait
 
 #: pre-grasp height above the grasp pose, per CAD kind (m): clears the part's top and neighbours
+#: m: fingers closer than this (or than half the part's grasp width) hold nothing
+LOST_GRIP_WIDTH = 0.003
+
+
+def lost_grip(ctx, part: str) -> bool:
+    """``part`` is booked as held but the fingers have closed past it: it slipped out. The
+    gripper's own width is the sensor a real robot has for this (a perceived held part follows
+    the hand by kinematics, so its estimate cannot tell)."""
+    if ctx.world.state.held != part:
+        return False
+    width = ctx.task.geometry(part).grasp_width or 0.0
+    return ctx.backend.gripper_width() < max(LOST_GRIP_WIDTH, 0.5 * width)
+
+
 APPROACH_BY_KIND = {
     "fmb_peg": 0.08, "beam_leg": 0.08, "stool_leg": 0.08, "beam_foot": 0.06, "stool_foot": 0.06,
 }

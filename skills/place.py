@@ -38,6 +38,7 @@ from arch_bt.reasons import Reason
 from arch_bt.skill import SkillResult, SkillRun, Violation
 from arch_bt.spawn import footprint
 from skills.cartesian import ForceGuard, MoveOutcome
+from skills.grasp import lost_grip
 from skills.motion import hold_position, linear, missing_services, plan_and_execute, services_of, wait
 from skills.put_down import PutDownConfig, candidates, choose_put_down
 
@@ -195,9 +196,14 @@ class Place:
 
     @staticmethod
     def _not_in_hand(ctx, params) -> bool:
-        """Booked as held, but the world model has the part away from the fingers (it fell
-        where the hand did not notice): the booking is wrong, and only opening the hand fixes
-        it. (A perceived held part follows the hand by kinematics: never true there.)"""
+        """Booked as held, but the fingers have closed past the part (:func:`lost_grip`: what
+        the robot senses; seed 2019 of the Stool fault suite tried to put a slipped foot down
+        again and again, the hand empty, each descent stopped by the foot below it), or the world
+        model has the part away from the fingers (it fell where the hand did not notice; a
+        perceived held part follows the hand by kinematics, so only true poses tell this): the
+        booking is wrong, and only opening the hand fixes it."""
+        if lost_grip(ctx, params.part):
+            return True
         if ctx.world.state.held != params.part or services_of(ctx) is None:
             return False
         lo, hi = ctx.task.geometry(params.part).bounds()

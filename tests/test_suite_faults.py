@@ -157,3 +157,33 @@ def test_insert_notices_a_part_that_slipped_out_and_books_the_hand_empty(backend
     assert skill.preconditions(ctx, skill.Params(part="leg_1")) == []  # feasible: it finds out
     res = run_to_completion(skill.execute(ctx, skill.Params(part="leg_1")), backend, 100)
     assert res.reason == "grasp_slip" and world.state.held is None
+
+
+@pytest.mark.sim
+def test_place_notices_a_part_that_slipped_out_by_the_fingers_and_books_the_hand_empty(backend):
+    """With perception a held part's pose follows the hand (kinematics), so only the finger
+    width can tell that it fell: PLACE opens the hand and books it empty instead of putting
+    down nothing again and again."""
+    from arch_bt.skill import run_to_completion
+    from skills.motion import MotionContext, MotionServices
+    from skills.place import Place
+
+    class HandFollowingWorld(GroundTruthWorld):
+        def part_pose(self, name):
+            if name == self.state.held:  # where the hand believes it holds it
+                return self.backend.ee_pose() @ Pose((0.0, 0.0, 0.03))
+            return super().part_pose(name)
+
+    task = load_task(REPO / "tasks" / "beam.yaml")
+    for name in task.fixed_parts:
+        backend.add_part(name, task.geometry(name), task.fixed_pose(name), fixed=True)
+    backend.add_part("leg_1", task.geometry("leg_1"), Pose((0.45, -0.3, 0.0601)))
+    backend.gripper_command(0.0, 30.0)  # the hand closes on nothing
+    backend.step(60)
+    world = HandFollowingWorld(backend)
+    world.state.held = "leg_1"  # but the robot still books the leg as held
+    ctx = MotionContext(backend, world, task, MotionServices.build(task))
+    skill = Place()
+    assert skill.preconditions(ctx, skill.Params(part="leg_1")) == []  # feasible: it finds out
+    res = run_to_completion(skill.execute(ctx, skill.Params(part="leg_1")), backend, 100)
+    assert res.reason == "not_in_hand" and world.state.held is None
