@@ -21,7 +21,9 @@ Without a pose (``pose: None``, what a tree gives when it offers PLACE as a reco
 is *put down*: :mod:`skills.put_down` picks a free, reachable resting spot in the grasp region,
 standing the part upright when the hand can (a part picked up on its side is stood up, so that
 it can be grasped again from above). The postcondition is then looser (``put_down_tol_*``: the
-spot is not an assembly goal).
+spot is not an assembly goal). A spot where the put-down failed (no IK on the descent, or one
+of the two contacts above) is not chosen again for that part until one of its put-downs
+succeeds: the state that chose it is often unchanged, and so would the spot be.
 """
 
 from __future__ import annotations
@@ -45,6 +47,9 @@ from skills.put_down import PutDownConfig, candidates, choose_put_down
 
 #: m beyond the part's own extent from the TCP: farther than this, a "held" part is not in the hand
 NOT_IN_HAND_MARGIN = 0.03
+#: m: a put-down spot this close (x-y) to one whose descent failed for the same part is not
+#: chosen again
+FAILED_SPOT_RADIUS = 0.03
 RELEASE_TRIES = 3  # attempts to open the fingers, backing off between them
 RELEASE_MIN_OPENING = 0.005  # m the fingers must open by to count as released
 RELEASE_BACK_OFF = 0.002  # m along -approach between attempts
@@ -87,6 +92,9 @@ class Place:
     def __init__(self) -> None:
         self._memo: dict[tuple, tuple] = {}  # put-down search, per world state (see _put_down)
         self._spot: dict[str, Pose] = {}  # part -> where the last put-down of it aimed
+        # part -> put-down spots (x, y) where the hand could not finish the descent: the next
+        # put-down of that part goes elsewhere (the state is often the same, so would the spot)
+        self._failed: dict[str, list[np.ndarray]] = {}
 
     def _targets(self, ctx, params):
         mo = services_of(ctx)
@@ -140,9 +148,10 @@ class Place:
                 except LookupError:  # a part perception has never seen is nowhere to avoid
                     continue
         others = list(poses)
+        failed = self._failed.get(params.part, [])
         key = (params.part, _key(mo.tcp_from_held), tuple(_key(poses[n]) for n in others),
                tuple(np.round(be.joint_positions(), 2).tolist()), params.approach,
-               params.clearance)
+               params.clearance, len(failed))
         if key not in self._memo:
             obstacles = [footprint(_vertices(task, n), poses[n]) for n in others]
             obstacles += [footprint(_vertices(task, n), task.fixed_pose(n))
@@ -151,6 +160,8 @@ class Place:
             reached: list[tuple] = []  # the accepted candidate's (TCP, arm above): the last one
 
             def reachable(pose: Pose) -> str:
+                if any(np.linalg.norm(pose.p[:2] - f) < FAILED_SPOT_RADIUS for f in failed):
+                    return "failed_before"
                 r = self._reach(ctx, mo, pose, params)
                 if isinstance(r, Violation):  # the colliding pair says what is in the way
                     pair = r.message.rsplit(": ", 1)[-1] if r.reason == Reason.COLLISION else ""
@@ -237,6 +248,7 @@ class Place:
             yield from wait(SETTLE_STEPS)
             load = float(np.linalg.norm(be.wrench()[:3] - before))
             if load > APPROACH_CONTACT:
+                self._spot_failed(params)
                 return (yield from self._abort(ctx, params, f"unexpected contact at the approach "
                                                             f"pose: {load:.0f} N"))
             be.tare_wrench()
@@ -248,9 +260,11 @@ class Place:
                 m = yield from linear(be, _raised(tcp, -params.press), speed=params.speed,
                                       guard=guard)
             if m.outcome is MoveOutcome.NO_IK:
+                self._spot_failed(params)
                 return SkillResult.failure(Reason.NO_IK, "descent left the reachable space")
             high = float(be.ee_pose().p[2] - tcp.p[2])
             if m.outcome is MoveOutcome.FORCE_GUARD and high > EARLY_CONTACT:
+                self._spot_failed(params)
                 return (yield from self._abort(ctx, params, f"the descent met something "
                                                             f"{high * 1000:.0f} mm above the "
                                                             f"place pose ({m.peak_force:.0f} N)"))
@@ -271,10 +285,17 @@ class Place:
             post = self.postconditions(ctx, params)
             if post:
                 return SkillResult.from_violations(post)
+            self._failed.pop(params.part, None)
             return SkillResult.success(f"placed {params.part}", contact=m.outcome.value,
                                        target=pose)
         finally:
             hold_position(be)
+
+    def _spot_failed(self, params) -> None:
+        """A put-down's descent could not finish at its spot: remember the spot for this part
+        (an explicit pose is the caller's to change)."""
+        if params.pose is None and params.part in self._spot:
+            self._failed.setdefault(params.part, []).append(self._spot[params.part].p[:2].copy())
 
     @staticmethod
     def _abort(ctx, params, why: str) -> SkillRun:

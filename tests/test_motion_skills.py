@@ -181,6 +181,28 @@ def test_place_that_lands_early_keeps_the_part_and_fails_with_collision(scene_ct
     assert be.body_pose("hexagon").p[2] > start.p[2] + 0.03  # lifted clear, in the hand
 
 
+def test_a_put_down_spot_whose_descent_failed_is_not_chosen_again_for_that_part(scene_ctx):
+    """The state that chose a spot is often unchanged after the failure (the part still held,
+    the arm back above it): without a memory PLACE would choose, and fail at, the same spot."""
+    scene, ctx = scene_ctx
+    be = scene.backend
+    r = run_to_completion(Grasp().execute(ctx, Grasp.Params("hexagon")), be, 3000)
+    assert r.ok, r.message
+    place, params = Place(), Place.Params("hexagon")
+    first, v = place._targets(ctx, params)
+    assert not v
+    assert place._targets(ctx, params)[0][0] == first[0]  # the same state, the same spot
+    place._spot["hexagon"] = first[0]  # as execute books it
+    place._spot_failed(params)  # and its descent then failed
+    second, v = place._targets(ctx, params)
+    assert not v
+    from skills.place import FAILED_SPOT_RADIUS
+    assert np.linalg.norm(second[0].p[:2] - first[0].p[:2]) >= FAILED_SPOT_RADIUS
+    r = run_to_completion(place.execute(ctx, params), be, 3000)  # a success forgets the failures
+    assert r.ok, r.message
+    assert "hexagon" not in place._failed
+
+
 def test_reorient_approaches_the_fixture_away_from_its_wall_by_the_held_pose_uncertainty():
     """With an estimated in-hand pose (4 mm, 5 deg), PLACE's approach pose sits in front of the
     fixture's wall by the lateral bound plus the tilt over the peg's reach; with true poses it
