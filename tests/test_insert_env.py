@@ -131,3 +131,34 @@ def test_with_a_zero_residual_the_spiral_base_finds_a_hole_the_servo_misses():
 def test_a_fixed_part_is_refused():
     with pytest.raises(ValueError, match="fixed"):
         InsertEnv(InsertEnvConfig(part="board"))
+
+
+def test_a_leg_under_its_foot_stands_in_the_base_as_a_body_and_the_goal_follows_it():
+    """As at run time: the foot's receptacle is a movable part, settled in its own socket."""
+    e = InsertEnv(InsertEnvConfig(task="tasks/stool.yaml", part="foot_1"))
+    try:
+        assert "base" in e.backend.body_names()  # the leg's own receptacle, fixed
+        e.reset(seed=0)
+        leg = e.backend.body_pose("leg_1#0")
+        nominal = e.task.world_pose("leg_1")
+        assert leg.distance_to(nominal)[0] < 0.002  # standing in its socket, settled
+        rel = leg.inverse() @ e.true_goal
+        assert rel.distance_to(nominal.inverse() @ e.task.goal_pose("foot_1"))[0] < 1e-9
+        e.backend.apply_force("leg_1#0", np.array([0.0, 0.0, 200.0]), duration_s=0.02)  # yank it
+        e.backend.step(10)
+        moved = e.backend.body_pose("leg_1#0")
+        assert moved.p[2] > leg.p[2] + 0.001  # a body: the physics moves it
+        assert (moved.inverse() @ e.true_goal).distance_to(rel)[0] < 1e-9  # the goal goes along
+    finally:
+        e.close()
+
+
+def test_a_fixed_receptacle_on_request_is_where_the_task_assembles_it():
+    e = InsertEnv(InsertEnvConfig(task="tasks/stool.yaml", part="foot_1", movable_receptacle=False))
+    try:
+        assert "base" not in e.backend.body_names()
+        e.reset(seed=0)
+        assert e.true_goal == e.task.goal_pose("foot_1")
+        assert e.backend.body_pose("leg_1#0").distance_to(e.task.world_pose("leg_1"))[0] < 1e-9
+    finally:
+        e.close()

@@ -11,6 +11,11 @@ parked far away at set-up), part and receptacle friction, part mass, goal error,
 the grasp offset in the hand. The scene is built once per environment (one PyBullet client);
 resets restore a saved state instead of rebuilding.
 
+A receptacle that is itself a movable part (a Stool or Beam leg under its foot) stands in its
+own fixed receptacle (the base) as a dynamic body, as it does at run time, settled there at
+set-up; the goal follows it (``true_goal``), so that a foot pushing its leg over is scored
+against where the leg went. ``movable_receptacle: false`` stands it fixed at its assembled pose.
+
 The control loop is INSERT's own (:class:`skills.insert.stepper.InsertionStepper`: the same
 settle and tare, jam and slip tests, observation and controller); the F/T noise is applied to
 the wrench the policy observes, around that loop.
@@ -44,6 +49,8 @@ log = logging.getLogger(__name__)
 
 REPO = Path(__file__).resolve().parents[2]
 PARK = np.array([3.0, 3.0, 0.0])  # where unused receptacle builds wait (set-up only)
+#: control steps a movable receptacle is given at set-up to settle in its socket
+RECEPTACLE_SETTLE_STEPS = 60
 
 
 @dataclass(frozen=True)
@@ -69,6 +76,10 @@ class InsertEnvConfig:
     residual: bool = True  # the action is a residual on the base controller's action
     base: str = "spiral"  # base controller (controller.make_base): "spiral" or "servo"
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    # a receptacle that is itself a movable part (a Stool leg under its foot) stands in its own
+    # fixed receptacle as a dynamic body, as at run time, and the goal follows it; False: it
+    # stands fixed at its assembled pose (how the shipped INSERT policies were trained)
+    movable_receptacle: bool = True
 
     def __post_init__(self) -> None:
         def bad(msg: str) -> None:
@@ -132,7 +143,7 @@ class InsertEnv(gym.Env):
             raise ValueError(f"part {cfg.part!r} of task {t.name!r} is fixed; it is not inserted")
         self.part = cfg.part
         self.geometry = t.geometry(cfg.part)
-        self.true_goal = t.goal_pose(cfg.part)
+        self._nominal_goal = t.goal_pose(cfg.part)
         self.tolerances = spec.tolerances
         self.observation_space = gym.spaces.Box(-50.0, 50.0, (OBS_DIM,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
@@ -150,26 +161,50 @@ class InsertEnv(gym.Env):
         self._steps = 0
         self.last_info: dict = {}
 
+    @property
+    def true_goal(self) -> Pose:
+        """The goal of the part where its receptacle is now (a movable receptacle settles in
+        its socket and may be pushed during the episode; a fixed one stays where the task
+        puts it)."""
+        if not self._recep_movable:
+            return self._nominal_goal
+        return self.backend.body_pose(self._active) @ self._goal_in_recep
+
     # ------------------------------------------------------------------ scene (once)
     def _build_scene(self) -> None:
         t, cfg, be = self.task, self.config, self.backend
         recep = t.part(self.part).goal.receptacle
+        rspec = t.part(recep)
         side = clearance_side(t, self.part)
-        self._recep_pose = t.world_pose(recep)  # a movable receptacle stands assembled (fixed)
+        self._recep_pose = t.world_pose(recep)
+        self._goal_in_recep = self._recep_pose.inverse() @ self._nominal_goal
+        self._recep_movable = cfg.movable_receptacle and not rspec.fixed
         clearances = cfg.clearances_mm
         self._variants: list[str] = []
+        self._active = f"{recep}#0"
         if side is None and clearances is not None:
             raise ValueError(f"the joint of {self.part!r} has no clearance parameter (its CAD "
                              "is a mesh or a plug-in's): leave clearances_mm unset")
+        if self._recep_movable:
+            support = rspec.goal.receptacle if rspec.goal is not None else None
+            if support is None or not t.part(support).fixed:
+                raise ValueError(f"the receptacle {recep!r} of {self.part!r} is movable and does "
+                                 f"not stand in a fixed part ({support!r}): a chain of movable "
+                                 "joints is not modelled (movable_receptacle: false)")
+            if (side is None or side == recep) and clearances is not None and len(clearances) > 1:
+                raise ValueError(f"the movable receptacle {recep!r} is built once: give "
+                                 f"clearances_mm one value, got {list(clearances)}")
+            be.add_part(support, t.geometry(support), t.world_pose(support), fixed=True,
+                        friction=t.part(support).friction)
         if side is None or side == recep:
-            rspec = t.part(recep)
             builds = [None] if clearances is None else list(clearances)
             for k, c in enumerate(builds):
                 geom = t.geometry(recep) if c is None else build_part(
                     rspec.cad.kind, {**dict(rspec.cad.params), "clearance_mm": float(c)}, None)
                 name = f"{recep}#{k}"
                 be.add_part(name, geom, self._recep_pose if k == 0 else Pose(tuple(PARK + [k, 0, 0])),
-                            fixed=True, friction=rspec.friction)
+                            fixed=not self._recep_movable, density=rspec.density,
+                            friction=rspec.friction)
                 self._variants.append(name)
             # a mesh joint: the clearance its goal states (arch_bt.tasks.joints)
             self._clearances = [(default_clearance_mm(t, recep) if side is not None
@@ -177,8 +212,9 @@ class InsertEnv(gym.Env):
                                 if c is None else float(c) for c in builds]
             part_geom = self.geometry
         else:  # the hole is in the part itself: one build, at the first listed clearance
-            be.add_part(f"{recep}#0", t.geometry(recep), self._recep_pose, fixed=True,
-                        friction=t.part(recep).friction)
+            be.add_part(f"{recep}#0", t.geometry(recep), self._recep_pose,
+                        fixed=not self._recep_movable, density=rspec.density,
+                        friction=rspec.friction)
             self._variants.append(f"{recep}#0")
             c = default_clearance_mm(t, self.part) if clearances is None else float(clearances[0])
             pspec = t.part(self.part)
@@ -189,6 +225,8 @@ class InsertEnv(gym.Env):
         self._park_part = Pose((0.2, -0.55, 0.6))
         be.add_part(self.part, part_geom, self._park_part, density=spec.density, friction=spec.friction)
         self._mass0 = be.body_dynamics(self.part).mass
+        if self._recep_movable:  # set-up: let the receptacle settle in its socket
+            be.step(RECEPTACLE_SETTLE_STEPS)
         # a start configuration near the receptacle to seed IK
         frames = InsertFrames.for_part(self.true_goal, self.geometry, spec.goal.depth)
         tcp = frames.tcp_for_part_pose(self.true_goal @ Pose((0, 0, spec.goal.depth + 0.01)))

@@ -65,6 +65,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="initial log std of the residual (small: start close to the base)")
     ap.add_argument("--n-steps", type=int, default=512, help="rollout length per env per update")
     ap.add_argument("--no-progress-bar", dest="progress_bar", action="store_false")
+    ap.add_argument("--fixed-receptacle", dest="movable_receptacle", action="store_false",
+                    help="a receptacle that is a movable part (a leg under its foot) stands fixed "
+                         "at its assembled pose, as the shipped policies were trained; default: "
+                         "a body in its own socket, as at run time")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
 
@@ -78,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     from skills.insert.policy import InsertPolicy, save_policy
 
     torch.set_num_threads(args.threads)
-    cfg = InsertEnvConfig(task=args.task, part=args.part, base=args.base)
+    cfg = InsertEnvConfig(task=args.task, part=args.part, base=args.base,
+                          movable_receptacle=args.movable_receptacle)
     run_dir = Path(args.runs) / f"{args.name}_seed{args.seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     out_dir = Path(args.out)
