@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from arch_bt.suite.episode import check_suite, run_trial, suite_parts
+from arch_bt.suite.metrics import MEASURED_KEYS
 from arch_bt.suite.report import build_report
 from arch_bt.suite.runner import machine_info, record_to_json, run_suite
 from arch_bt.suite.spec import load_suite
@@ -83,9 +84,9 @@ def _decided(rec) -> dict:
     """A record without what is measured rather than decided (wall time) and the run's own
     metadata (trace path, fingerprint)."""
     d = record_to_json(rec)
-    for k in ("wall_s", "trace", "fingerprint"):
+    for k in ("trace", "fingerprint", *MEASURED_KEYS):
         d.pop(k, None)
-    for k in ("cpu_s", "step_cpu_s"):
+    for k in MEASURED_KEYS:
         (d.get("extra") or {}).pop(k, None)
     return d
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from arch_bt.suite.metrics import Attempt, TrialRecord
+from arch_bt.suite.metrics import MEASURED_KEYS, Attempt, TrialRecord
 from arch_bt.suite.runner import (record_from_json, record_to_json, resolve_trace, run_suite,
                                    trial_path)
 from arch_bt.suite.spec import PolicySpec, Randomization, SuiteSpec
@@ -92,12 +92,11 @@ def test_ray_gives_the_same_records_as_the_process_pool(tmp_path):
     assert strip(via_ray) == strip(pool)
 
 
-WALL_CLOCK_KEYS = {"wall_s", "planning_s", "simplify_s", "started"}  # measured, never decided on
 
 
 def _without_wall_clock(x):
     if isinstance(x, dict):
-        return {k: _without_wall_clock(v) for k, v in x.items() if k not in WALL_CLOCK_KEYS}
+        return {k: _without_wall_clock(v) for k, v in x.items() if k not in MEASURED_KEYS}
     if isinstance(x, list):
         return [_without_wall_clock(v) for v in x]
     return x

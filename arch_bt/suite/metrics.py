@@ -17,6 +17,11 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 
+#: keys of records and traces that hold measurements of the machine (wall and CPU times),
+#: never what a trial decided: two runs of a trial agree on everything else
+MEASURED_KEYS = frozenset({"wall_s", "planning_s", "simplify_s", "started", "cpu_s",
+                           "step_cpu_s"})
+
 @dataclass(frozen=True)
 class Attempt:
     """One primitive execution."""
