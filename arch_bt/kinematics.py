@@ -336,7 +336,7 @@ class ArmChain:
 def _rotation(axis: np.ndarray, v: float) -> np.ndarray:
     """(4, 4) rotation by ``v`` about the unit ``axis``."""
     M = np.eye(4)
-    if axis[0] == 0.0 and axis[1] == 0.0:
+    if axis[0] == 0.0 and axis[1] == 0.0:  # about z, the common case
         c, s = np.cos(v * axis[2]), np.sin(v * axis[2])
         M[0, 0], M[0, 1], M[1, 0], M[1, 1] = c, -s, s, c
         return M
@@ -368,18 +368,11 @@ def _joint_motion_batch(jt: _Joint, v: np.ndarray) -> np.ndarray:
 
 
 def _joint_motion(jt: _Joint, v: float) -> np.ndarray:
-    M = np.eye(4)
     if jt.kind == "prismatic":
+        M = np.eye(4)
         M[:3, 3] = jt.axis * v
         return M
-    a = jt.axis
-    if a[0] == 0 and a[1] == 0:  # rotation about z, the common case
-        c, s = np.cos(v * a[2]), np.sin(v * a[2])
-        M[0, 0], M[0, 1], M[1, 0], M[1, 1] = c, -s, s, c
-        return M
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    M[:3, :3] = np.eye(3) + np.sin(v) * K + (1 - np.cos(v)) * (K @ K)
-    return M
+    return _rotation(jt.axis / np.linalg.norm(jt.axis), v)
 
 
 __all__ = ["ArmChain", "RobotModel", "LinkMesh", "KinematicsError", "resolve_urdf"]

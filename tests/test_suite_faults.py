@@ -136,12 +136,8 @@ def test_primitive_ends_reach_fault_listeners_with_the_params_of_their_start():
     assert len(ev.drain()) == 2  # the engine's own bus still gets everything
 
 
-@pytest.mark.sim
-def test_insert_notices_a_part_that_slipped_out_and_books_the_hand_empty(backend):
-    from arch_bt.skill import run_to_completion
-    from skills.approach_insert import ApproachAndInsert
-    from skills.insert.scripted import ScriptedInsert
-    from skills.insert.skill import InsertSkill
+def _leg_booked_held_in_an_empty_hand(backend, world_type):
+    """A Beam leg on the table, the fingers closed on nothing, the leg still booked as held."""
     from skills.motion import MotionContext, MotionServices
 
     task = load_task(REPO / "tasks" / "beam.yaml")
@@ -150,9 +146,19 @@ def test_insert_notices_a_part_that_slipped_out_and_books_the_hand_empty(backend
     backend.add_part("leg_1", task.geometry("leg_1"), Pose((0.45, -0.3, 0.0601)))
     backend.gripper_command(0.0, 30.0)  # the hand closes on nothing
     backend.step(60)
-    world = GroundTruthWorld(backend)
+    world = world_type(backend)
     world.state.held = "leg_1"  # but the robot still books the leg as held
-    ctx = MotionContext(backend, world, task, MotionServices.build(task))
+    return world, MotionContext(backend, world, task, MotionServices.build(task))
+
+
+@pytest.mark.sim
+def test_insert_notices_a_part_that_slipped_out_and_books_the_hand_empty(backend):
+    from arch_bt.skill import run_to_completion
+    from skills.approach_insert import ApproachAndInsert
+    from skills.insert.scripted import ScriptedInsert
+    from skills.insert.skill import InsertSkill
+
+    world, ctx = _leg_booked_held_in_an_empty_hand(backend, GroundTruthWorld)
     skill = ApproachAndInsert(InsertSkill(strategy=ScriptedInsert()))
     assert skill.preconditions(ctx, skill.Params(part="leg_1")) == []  # feasible: it finds out
     res = run_to_completion(skill.execute(ctx, skill.Params(part="leg_1")), backend, 100)
@@ -165,7 +171,6 @@ def test_place_notices_a_part_that_slipped_out_by_the_fingers_and_books_the_hand
     width can tell that it fell: PLACE opens the hand and books it empty instead of putting
     down nothing again and again."""
     from arch_bt.skill import run_to_completion
-    from skills.motion import MotionContext, MotionServices
     from skills.place import Place
 
     class HandFollowingWorld(GroundTruthWorld):
@@ -174,15 +179,7 @@ def test_place_notices_a_part_that_slipped_out_by_the_fingers_and_books_the_hand
                 return self.backend.ee_pose() @ Pose((0.0, 0.0, 0.03))
             return super().part_pose(name)
 
-    task = load_task(REPO / "tasks" / "beam.yaml")
-    for name in task.fixed_parts:
-        backend.add_part(name, task.geometry(name), task.fixed_pose(name), fixed=True)
-    backend.add_part("leg_1", task.geometry("leg_1"), Pose((0.45, -0.3, 0.0601)))
-    backend.gripper_command(0.0, 30.0)  # the hand closes on nothing
-    backend.step(60)
-    world = HandFollowingWorld(backend)
-    world.state.held = "leg_1"  # but the robot still books the leg as held
-    ctx = MotionContext(backend, world, task, MotionServices.build(task))
+    world, ctx = _leg_booked_held_in_an_empty_hand(backend, HandFollowingWorld)
     skill = Place()
     assert skill.preconditions(ctx, skill.Params(part="leg_1")) == []  # feasible: it finds out
     res = run_to_completion(skill.execute(ctx, skill.Params(part="leg_1")), backend, 100)
