@@ -1,7 +1,8 @@
 """What the injected faults of a suite run did: how often each kind fired, and, for
 ``insert_fail`` (a receptacle estimate shifted by four times the clearance for one INSERT
 attempt), the outcome of the very attempt it shifted. The INSERT search may find the hole
-anyway; this counts how often the "forced failure" was one.
+anyway; this counts how often the "forced failure" was one. And the trials' success by how many
+grasp slips they met.
 
     python bench/fault_effects.py runs/arch_beam_faults50 --out results/arbiter/v2/fault_effects_beam.json
 """
@@ -27,6 +28,7 @@ def main(argv=None) -> int:
     fired: collections.Counter = collections.Counter()
     outcomes: collections.Counter = collections.Counter()
     trials = 0
+    by_slips: dict[int, list[int]] = collections.defaultdict(lambda: [0, 0])  # [trials, ok]
     for tf in sorted((args.run / "trials").glob("*.json")):
         rec = json.loads(tf.read_text())
         if not rec.get("trace"):
@@ -35,6 +37,9 @@ def main(argv=None) -> int:
         events = (rec.get("extra") or {}).get("faults") or []
         for e in events:
             fired[e["kind"]] += 1
+        row = by_slips[sum(e["kind"] == "grasp_slip" for e in events)]
+        row[0] += 1
+        row[1] += bool(rec.get("success"))
         trace = read_trace(args.run / rec["trace"])
         inserts: dict[str, list[dict]] = collections.defaultdict(list)
         started: dict[int, str] = {}  # node -> the part its running primitive acts on
@@ -55,7 +60,9 @@ def main(argv=None) -> int:
     out = {"command": "python bench/fault_effects.py " + " ".join(
                sys.argv[1:] if argv is None else argv),
            "run": str(args.run), "trials": trials, "fired": dict(fired),
-           "insert_fail_attempt_outcomes": dict(outcomes)}
+           "insert_fail_attempt_outcomes": dict(outcomes),
+           "success_by_grasp_slips": {str(k): {"trials": n, "successes": ok}
+                                      for k, (n, ok) in sorted(by_slips.items())}}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1))
     print(json.dumps(out, indent=1))
