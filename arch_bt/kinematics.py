@@ -4,7 +4,7 @@
 Why not PyBullet: the planner checks thousands of configurations per query and must not touch
 the simulated state; a pure-numpy chain is as fast (tens of microseconds) and side-effect free.
 The chain and the collision meshes come from the same URDF the backend loads, so the two agree
-(``tests/test_motion_collision.py`` compares the TCP with the backend's to 1e-6 m).
+(``tests/test_kinematics.py`` compares the TCP with the backend's to 1e-6 m).
 
 Only what the Panda URDF uses is supported: revolute / prismatic / fixed joints, one mesh per
 link's ``<collision>``. The two finger joints are driven together by the gripper width.

@@ -18,12 +18,12 @@ One physics client per instance (``p.DIRECT`` unless a GUI is requested); every 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import shutil
 import tempfile
 import time
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
