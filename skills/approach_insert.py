@@ -112,10 +112,6 @@ class ApproachAndInsert:
         tcp_from_part = ctx.backend.ee_pose().inverse() @ ctx.world.part_pose(params.part)
         return self._pre_insert_for(ctx, params, goal, tcp_from_part, height)
 
-    @staticmethod
-    def _lost_grip(ctx: Any, params: InsertParams) -> bool:
-        return lost_grip(ctx, params.part)
-
     def preconditions(self, ctx: Any, params: InsertParams) -> list[Violation]:
         """The insertion's own conditions, except being at the pre-insert pose (the transfer
         gets there), plus a collision-free, reachable pre-insert pose. A lost grip is not a
@@ -125,7 +121,7 @@ class ApproachAndInsert:
 
     def _prepare(self, ctx: Any, params: InsertParams) -> tuple[InsertParams, list[Violation]]:
         """The preconditions, and ``params`` with the goal this attempt takes."""
-        if self._lost_grip(ctx, params):
+        if lost_grip(ctx, params.part):
             return params, []
         out = [v for v in self.insert.preconditions(ctx, params)
                if v.reason != Reason.NOT_AT_PRE_INSERT]
@@ -156,7 +152,7 @@ class ApproachAndInsert:
 
     def execute(self, ctx: Any, params: InsertParams) -> SkillRun:
         be = ctx.backend
-        if self._lost_grip(ctx, params):
+        if lost_grip(ctx, params.part):
             return self._slipped(ctx, params)
         if [v for v in self.insert.preconditions(ctx, params)
                 if v.reason == Reason.NOT_AT_PRE_INSERT]:
@@ -172,7 +168,7 @@ class ApproachAndInsert:
                 moved = yield from self._transfer(ctx, params, target)
                 if not moved.ok:
                     return moved
-            if self._lost_grip(ctx, params):  # it can also fall out during the transfer
+            if lost_grip(ctx, params.part):  # it can also fall out during the transfer
                 return self._slipped(ctx, params)
             for _ in range(ALIGN_TRIES):  # the part can swing in the fingers while moving
                 if not self._off_pre_insert(ctx, params):

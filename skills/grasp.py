@@ -37,7 +37,6 @@ from arch_bt.kinematics import CLEAR_OF_LIMITS
 from skills.look import look_again
 from skills.motion import hold_position, linear, missing_services, plan_and_execute, services_of, wait
 
-#: pre-grasp height above the grasp pose, per CAD kind (m): clears the part's top and neighbours
 #: m: fingers closer than this (or than half the part's grasp width) hold nothing
 LOST_GRIP_WIDTH = 0.003
 
@@ -52,6 +51,7 @@ def lost_grip(ctx, part: str) -> bool:
     return ctx.backend.gripper_width() < max(LOST_GRIP_WIDTH, 0.5 * width)
 
 
+#: pre-grasp height above the grasp pose, per CAD kind (m): clears the part's top and neighbours
 APPROACH_BY_KIND = {
     "fmb_peg": 0.08, "beam_leg": 0.08, "stool_leg": 0.08, "beam_foot": 0.06, "stool_foot": 0.06,
 }
